@@ -1,0 +1,65 @@
+//! Benchmarks of the fluid step on a 3D block of about 30 000 fluid particles in a tank.
+//!
+//! Throughput is in particles (per step, or per solver iteration for the `*_10_iterations` benches: 10 × N
+//! particle-iterations). Run with `cargo bench --bench step`; `--threads`-like control comes from
+//! `RAYON_NUM_THREADS`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use porous_sph::scene::Scene;
+use porous_sph::solver::Simulation;
+use std::hint::black_box;
+
+/// A 0.6 × 0.6 × 0.68 m block (r = 1 cm: 30 × 30 × 34 = 30 600 particles) in a tank twice as long.
+fn block() -> Simulation<3> {
+    let scene = Scene::from_json(
+        r#"{
+        "dim": 3, "particle_radius": 0.01, "end_time": 10.0, "time_step": {"fixed": 0.001},
+        "fluid": {"rest_density": 1000.0, "viscosity": 0.01},
+        "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.6, 0.6, 0.68]}],
+        "boundaries": [{"tank": {"min": [0.0, 0.0, 0.0], "max": [1.2, 0.6, 1.0], "open_top": true}}]
+    }"#,
+    )
+    .unwrap();
+    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
+    // A few steps so that the state (pressures, warm starts) is that of a running simulation.
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+fn benches(c: &mut Criterion) {
+    let mut sim = block();
+    let n = sim.fluid().len() as u64;
+    let dt = 1e-3;
+    let mut g = c.benchmark_group(format!("fluid_block_3d_{n}"));
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(n));
+    g.bench_function("neighbor_search", |b| b.iter(|| black_box(&mut sim).update_neighbors()));
+    g.bench_function("density", |b| b.iter(|| black_box(&mut sim).update_densities()));
+    g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+
+    // Solver iterations: exactly 1 and exactly 10 iterations (tolerances out of reach).
+    sim.update_neighbors();
+    sim.update_densities();
+    for iters in [1usize, 10] {
+        g.throughput(Throughput::Elements(n * iters as u64));
+        let s = sim.settings_mut();
+        s.pressure.min_iterations = iters;
+        s.pressure.max_iterations = iters;
+        s.pressure.tolerance = 0.0;
+        s.velocity.max_iterations = iters;
+        s.velocity.tolerance = 0.0;
+        sim.solve_velocities(dt);
+        g.bench_function(format!("pressure_solve_{iters}_iterations"), |b| {
+            b.iter(|| black_box(sim.solve_pressure(dt)))
+        });
+        g.bench_function(format!("viscosity_solve_{iters}_iterations"), |b| {
+            b.iter(|| black_box(sim.solve_velocities(dt)))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(step, benches);
+criterion_main!(step);

@@ -1,0 +1,222 @@
+//! `porous`: run or check a scene.
+//!
+//! ```text
+//! porous run SCENE.json [--out DIR] [--until SECONDS] [--no-rrd] [--connect [ADDR]] [--threads N]
+//! porous check SCENE.json
+//! ```
+//! Exit codes: 0 ok, 1 output error, 2 bad input, 3 the simulation became unstable (outputs flushed).
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use porous_sph::output::{Recorder, RrdTarget, TableWriter};
+use porous_sph::run::{run, Observer, Outcome, RunError};
+use porous_sph::scene::Scene;
+use porous_sph::solver::{Simulation, StepStats};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(name = "porous", version, about = "Implicit incompressible porous flow with SPH")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a scene, writing the recording and tables.
+    Run {
+        /// The scene file (JSON).
+        scene: PathBuf,
+        /// Output directory (default out/<scene name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop at this simulated time instead of the scene's end_time.
+        #[arg(long)]
+        until: Option<f64>,
+        /// Do not write a Rerun recording.
+        #[arg(long)]
+        no_rrd: bool,
+        /// Stream the recording live to a running Rerun viewer (optional gRPC address) instead of a file.
+        #[arg(long, num_args = 0..=1, default_missing_value = "")]
+        connect: Option<String>,
+        /// Number of threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Validate a scene and print a summary.
+    Check {
+        /// The scene file (JSON).
+        scene: PathBuf,
+    },
+}
+
+const EXIT_OUTPUT: u8 = 1;
+const EXIT_BAD_INPUT: u8 = 2;
+const EXIT_UNSTABLE: u8 = 3;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Check { scene } => check(&scene),
+        Command::Run { scene, out, until, no_rrd, connect, threads } => {
+            if let Some(n) = threads {
+                if n == 0 {
+                    eprintln!("error: --threads must be at least 1");
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+                rayon::ThreadPoolBuilder::new().num_threads(n).build_global().expect("first thread-pool setup");
+            }
+            if let Some(t) = until {
+                if !(t.is_finite() && t > 0.0) {
+                    eprintln!("error: --until must be a positive number of seconds (got {t})");
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+            }
+            let parsed = match Scene::from_file(&scene) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("error: {}: {e}", scene.display());
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+            };
+            let stem = scene.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&stem));
+            let target = match (no_rrd, connect) {
+                (true, _) => RrdTarget::None,
+                (false, Some(addr)) => RrdTarget::Connect((!addr.is_empty()).then_some(addr)),
+                (false, None) => RrdTarget::File(out.join(format!("{stem}.rrd"))),
+            };
+            let end = until.unwrap_or(parsed.end_time);
+            match parsed.dim {
+                2 => run_scene::<2>(&parsed, &out, target, end, &stem),
+                _ => run_scene::<3>(&parsed, &out, target, end, &stem),
+            }
+        }
+    }
+}
+
+fn check(path: &PathBuf) -> ExitCode {
+    let scene = match Scene::from_file(path) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    fn summary<const D: usize>(scene: &Scene) -> Result<(), porous_sph::scene::SceneError> {
+        let sim = Simulation::<D>::from_scene(scene)?;
+        println!("scene ok: {}D, particle radius {} m, end time {} s", D, scene.particle_radius, scene.end_time);
+        println!("  fluid particles:    {}", sim.fluid().len());
+        println!("  solid particles:    0");
+        println!("  boundary particles: {}", sim.boundary().len());
+        println!("  memory estimate:    {:.1} MiB", sim.memory_bytes() as f64 / (1024.0 * 1024.0));
+        println!("  time step:          {:?}", scene.time_step);
+        Ok(())
+    }
+    let result = if scene.dim == 2 { summary::<2>(&scene) } else { summary::<3>(&scene) };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}: {e}", path.display());
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
+    }
+}
+
+/// The progress bar: simulated time, steps per second and solver iterations.
+struct Progress {
+    bar: ProgressBar,
+    started: Instant,
+}
+
+impl<const D: usize> Observer<D> for Progress {
+    fn observe(&mut self, _sim: &Simulation<D>, s: &StepStats) -> anyhow::Result<()> {
+        self.bar.set_position((s.time * 1e3) as u64);
+        if s.step % 10 == 0 {
+            let rate = s.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
+            let cg = s.velocity.as_ref().map_or(0, |c| c.iterations);
+            self.bar.set_message(format!(
+                "{rate:.1} steps/s, dt {:.2e} s, pressure {} it (err {:.1e}), cg {cg} it",
+                s.dt, s.pressure.iterations, s.pressure.density_error_avg
+            ));
+        }
+        Ok(())
+    }
+    fn finish(&mut self, _sim: &Simulation<D>) -> anyhow::Result<()> {
+        self.bar.abandon();
+        Ok(())
+    }
+}
+
+fn run_scene<const D: usize>(scene: &Scene, out: &PathBuf, target: RrdTarget, end: f64, name: &str) -> ExitCode {
+    let mut sim = match Simulation::<D>::from_scene(scene) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_BAD_INPUT);
+        }
+    };
+    let setup = || -> anyhow::Result<(Recorder, TableWriter)> {
+        std::fs::create_dir_all(out)?;
+        let mut rec = Recorder::new(&format!("porous/{name}"), &target)?;
+        rec.set_case("", scene.output.frame_interval);
+        let mut tables = TableWriter::create(out, scene.output.snapshot_interval)?;
+        tables.set_case(name);
+        Ok((rec, tables))
+    };
+    let (mut rec, mut tables) = match setup() {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("error: cannot set up outputs in {}: {e:#}", out.display());
+            return ExitCode::from(EXIT_OUTPUT);
+        }
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second Ctrl-C while stopping is left to the default handler's successor: we only set the flag.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
+    }
+    let bar = ProgressBar::new((end * 1e3).ceil() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos:>7}/{len} ms simulated [{elapsed_precise}] {msg}")
+            .expect("static template"),
+    );
+    let mut progress = Progress { bar, started: Instant::now() };
+    println!(
+        "porous: {}D scene {name}: {} fluid, {} boundary particles; writing to {}",
+        D,
+        sim.fluid().len(),
+        sim.boundary().len(),
+        out.display()
+    );
+    let outcome = run(&mut sim, end, &mut [&mut progress, &mut tables, &mut rec], Some(&stop));
+    let closed = tables.close().and(rec.close());
+    let code = match outcome {
+        Ok(Outcome::Completed) => {
+            println!("porous: reached t = {:.4} s after {} steps", sim.time(), sim.step_count());
+            ExitCode::SUCCESS
+        }
+        Ok(Outcome::Interrupted) => {
+            println!("porous: interrupted at t = {:.4} s (step {}); outputs flushed", sim.time(), sim.step_count());
+            ExitCode::SUCCESS
+        }
+        Err(RunError::Unstable(e)) => {
+            eprintln!("error: {e}; outputs up to this step are flushed to {}", out.display());
+            ExitCode::from(EXIT_UNSTABLE)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_OUTPUT)
+        }
+    };
+    if let Err(e) = closed {
+        eprintln!("error: closing outputs: {e:#}");
+        return ExitCode::from(EXIT_OUTPUT);
+    }
+    code
+}

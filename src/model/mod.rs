@@ -1,0 +1,13 @@
+//! The physics of the paper, one concept per module, each citing its equations in MODEL.md.
+//!
+//! - [`density`]: SPH densities, Eq. 1, and Akinci boundary volumes.
+//! - [`pressure`]: the IISPH pressure solve (Ihmsen et al. 2014), Eq. 5 with clamping `p ≥ 0`.
+//! - [`viscosity`]: implicit viscosity (Weiler et al. 2018), Eq. 18, the first term of Eq. 23.
+//! - [`implicit`]: the strongly coupled matrix-free velocity operator of Eq. 23 and its preconditioned CG.
+//!
+//! The porous terms (Eq. 3–4, 6–8, 11–17) and elasticity (Eq. 19–22) join these modules in later issues.
+
+pub mod density;
+pub mod implicit;
+pub mod pressure;
+pub mod viscosity;

@@ -1,0 +1,83 @@
+//! Implicit fluid viscosity of Weiler et al. 2018, Eq. 18 of MODEL.md, as a term of the velocity system (Eq. 23).
+//!
+//! ```text
+//! f_i = 2(d+2) μ Σ_j (m_i m_j / (ρ_i ρ_j)) (v_ij · x_ij) / (‖x_ij‖² + 0.01 H²) ∇W_ij          (Eq. 18)
+//! ```
+//! with fluid-phase densities of Eq. 1. The pair weight is symmetric in `i` and `j` and `∇W_ji = −∇W_ij`, so the
+//! force on `j` is exactly the negative of the force on `i`: momentum is conserved, and the operator is symmetric
+//! negative semi-definite (`∇W_ij ∥ −x_ij`), which makes `M − Δt F` positive definite for CG.
+
+use super::implicit::VelocityTerm;
+use crate::math::{Matrix, Real, Vector};
+use crate::neighbors::NeighborList;
+use rayon::prelude::*;
+
+/// The viscosity term for one step: per-pair vectors `g_ij = 2(d+2) μ m_i m_j/(ρ_i ρ_j) ∇W_ij / (‖x_ij‖² + 0.01H²)`
+/// are computed once and reused in every CG iteration.
+pub struct Viscosity<'a, const D: usize> {
+    neighbors: &'a NeighborList<D>,
+    position: &'a [Vector<D>],
+    pair: Vec<Vector<D>>,
+}
+
+impl<'a, const D: usize> Viscosity<'a, D> {
+    /// Builds the term from the fluid–fluid neighbours (kernel cache filled), masses and densities.
+    pub fn new(
+        viscosity: Real,
+        support: Real,
+        neighbors: &'a NeighborList<D>,
+        position: &'a [Vector<D>],
+        mass: &[Real],
+        density: &[Real],
+    ) -> Self {
+        let factor = 2.0 * (D as Real + 2.0) * viscosity;
+        let eps = 0.01 * support * support;
+        let mut pair = vec![Vector::<D>::zeros(); neighbors.pair_count()];
+        // Fill per particle; pair slots of particle i are contiguous.
+        let mut rest: &mut [Vector<D>] = &mut pair;
+        let mut chunks = Vec::with_capacity(position.len());
+        for i in 0..position.len() {
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(neighbors.range(i).len());
+            rest = tail;
+            chunks.push(head);
+        }
+        chunks.into_par_iter().enumerate().for_each(|(i, slots)| {
+            let start = neighbors.range(i).start;
+            for (k, g) in slots.iter_mut().enumerate() {
+                let p = start + k;
+                let j = neighbors.index(p);
+                let x = position[i] - position[j];
+                let w = factor * mass[i] * mass[j] / (density[i] * density[j]) / (x.norm_squared() + eps);
+                *g = neighbors.grad_w(p) * w;
+            }
+        });
+        Self { neighbors, position, pair }
+    }
+}
+
+impl<const D: usize> VelocityTerm<D> for Viscosity<'_, D> {
+    fn name(&self) -> &'static str {
+        "viscosity"
+    }
+
+    fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        out[..self.position.len()].par_iter_mut().enumerate().for_each(|(i, o)| {
+            let mut f = Vector::<D>::zeros();
+            for p in self.neighbors.range(i) {
+                let j = self.neighbors.index(p);
+                let x = self.position[i] - self.position[j];
+                f += self.pair[p] * (v[i] - v[j]).dot(&x);
+            }
+            *o += f;
+        });
+    }
+
+    fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
+        diag[..self.position.len()].par_iter_mut().enumerate().for_each(|(i, d)| {
+            for p in self.neighbors.range(i) {
+                let x = self.position[i] - self.position[self.neighbors.index(p)];
+                *d += self.pair[p] * x.transpose();
+            }
+        });
+    }
+}

@@ -1,0 +1,430 @@
+//! Neighbour search on a uniform grid with cell size `H`, compact (CSR) neighbour lists per phase pair.
+//!
+//! A [`Grid`] sorts the points of one phase by cell (a parallel sort of `(cell key, index)` pairs, so the order is
+//! deterministic). The grid needs no fixed domain: cell coordinates are taken relative to the bounding box of the
+//! points at each rebuild, so particles far outside the initial box are found like any other. A query walks, for
+//! every point of another (or the same) phase, the `3^(D−1)` rows of neighbouring cells; cells along the first axis
+//! are consecutive keys, so each row is one binary search and a linear scan.
+//!
+//! [`NeighborList`] stores, for each query point, the neighbours within the support radius in one index array with
+//! offsets (CSR), and caches `W` and `∇W` per pair: positions stay fixed from the neighbour search to the end of a
+//! step (MODEL.md Sec. 3.5), so every solver iteration reuses them instead of re-evaluating the kernel.
+
+use crate::kernel::CubicSpline;
+use crate::math::{Real, Vector};
+use rayon::prelude::*;
+
+/// Number of query points handled by one parallel task when building lists.
+const QUERY_CHUNK: usize = 512;
+
+/// Bits per axis in a cell key: 32 in 2D, 21 in 3D (63 bits in all).
+const fn bits_per_axis(d: usize) -> u32 {
+    if d <= 2 {
+        32
+    } else {
+        21
+    }
+}
+
+/// Points of one phase sorted by grid cell.
+#[derive(Clone, Debug)]
+pub struct Grid<const D: usize> {
+    cell_size: Real,
+    origin: [Real; D],
+    /// Largest cell coordinate per axis (cells are `0..=max_cell[d]`).
+    max_cell: [i64; D],
+    /// Sorted unique keys of the non-empty cells.
+    keys: Vec<u64>,
+    /// `starts[c]..starts[c + 1]` is the range of `order` in cell `keys[c]`.
+    starts: Vec<u32>,
+    /// Point indices sorted by cell, then by index.
+    order: Vec<u32>,
+}
+
+impl<const D: usize> Default for Grid<D> {
+    fn default() -> Self {
+        Self { cell_size: 1.0, origin: [0.0; D], max_cell: [0; D], keys: Vec::new(), starts: Vec::new(), order: Vec::new() }
+    }
+}
+
+impl<const D: usize> Grid<D> {
+    /// Builds the grid of `points` with cells of edge `cell_size` (the kernel support `H`).
+    pub fn build(points: &[Vector<D>], cell_size: Real) -> Self {
+        assert!(cell_size > 0.0);
+        let mut origin = [0.0; D];
+        let mut max_cell = [0i64; D];
+        if !points.is_empty() {
+            let (lo, hi) = points.par_iter().fold(
+                || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
+                |(mut lo, mut hi), p| {
+                    for d in 0..D {
+                        lo[d] = lo[d].min(p[d]);
+                        hi[d] = hi[d].max(p[d]);
+                    }
+                    (lo, hi)
+                },
+            )
+            .reduce(
+                || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
+                |(mut a, mut b), (c, e)| {
+                    for d in 0..D {
+                        a[d] = a[d].min(c[d]);
+                        b[d] = b[d].max(e[d]);
+                    }
+                    (a, b)
+                },
+            );
+            let limit = (1i64 << bits_per_axis(D)) - 1;
+            for d in 0..D {
+                origin[d] = if lo[d].is_finite() { lo[d] } else { 0.0 };
+                let extent = if hi[d].is_finite() { ((hi[d] - origin[d]) / cell_size).floor() } else { 0.0 };
+                max_cell[d] = (extent as i64).clamp(0, limit);
+            }
+        }
+        let mut grid = Self { cell_size, origin, max_cell, ..Default::default() };
+        let mut pairs: Vec<(u64, u32)> =
+            points.par_iter().enumerate().map(|(i, p)| (grid.key(&grid.clamped_cell(p)), i as u32)).collect();
+        pairs.par_sort_unstable();
+        grid.order = pairs.iter().map(|&(_, i)| i).collect();
+        for (pos, &(k, _)) in pairs.iter().enumerate() {
+            if grid.keys.last() != Some(&k) {
+                grid.keys.push(k);
+                grid.starts.push(pos as u32);
+            }
+        }
+        grid.starts.push(pairs.len() as u32);
+        grid
+    }
+
+    /// Point indices sorted by cell: a permutation that improves memory locality when particles are re-sorted.
+    pub fn sorted_order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// Number of non-empty cells.
+    pub fn occupied_cells(&self) -> usize {
+        self.keys.len()
+    }
+
+    /// Cell coordinates of `p` relative to the grid origin (may be negative or beyond the grid for query points).
+    #[inline]
+    fn cell(&self, p: &Vector<D>) -> [i64; D] {
+        let mut c = [0i64; D];
+        for d in 0..D {
+            let f = ((p[d] - self.origin[d]) / self.cell_size).floor();
+            // NaN maps to 0 (the caller reports non-finite state); huge values saturate.
+            c[d] = if f.is_nan() { 0 } else { f as i64 };
+        }
+        c
+    }
+
+    #[inline]
+    fn clamped_cell(&self, p: &Vector<D>) -> [i64; D] {
+        let mut c = self.cell(p);
+        for d in 0..D {
+            c[d] = c[d].clamp(0, self.max_cell[d]);
+        }
+        c
+    }
+
+    #[inline]
+    fn key(&self, c: &[i64; D]) -> u64 {
+        let bits = bits_per_axis(D);
+        let mut k = 0u64;
+        for d in (0..D).rev() {
+            k = (k << bits) | c[d] as u64;
+        }
+        k
+    }
+
+    /// Calls `f(j)` for every point `j` of this grid in the cells around `p` (a superset of the neighbours).
+    #[inline]
+    pub fn for_each_candidate(&self, p: &Vector<D>, mut f: impl FnMut(u32)) {
+        if self.keys.is_empty() {
+            return;
+        }
+        let c = self.cell(p);
+        // Clamp to the grid: points beyond the last cell were stored in it (see `clamped_cell`).
+        let mut lo = [0i64; D];
+        let mut hi = [0i64; D];
+        for d in 0..D {
+            lo[d] = (c[d] - 1).max(0);
+            hi[d] = (c[d] + 1).min(self.max_cell[d]);
+            if lo[d] > hi[d] {
+                // The query cell is more than one cell outside the grid: nothing can be within H.
+                if c[d] - 1 > self.max_cell[d] || c[d] + 1 < 0 {
+                    return;
+                }
+            }
+        }
+        // Iterate over the rows (all axes but the first), each a contiguous key range along axis 0.
+        let mut row = lo;
+        loop {
+            let mut first = row;
+            first[0] = lo[0];
+            let mut last = row;
+            last[0] = hi[0];
+            let (k0, k1) = (self.key(&first), self.key(&last));
+            let mut c = self.keys.partition_point(|&k| k < k0);
+            while c < self.keys.len() && self.keys[c] <= k1 {
+                for &j in &self.order[self.starts[c] as usize..self.starts[c + 1] as usize] {
+                    f(j);
+                }
+                c += 1;
+            }
+            // Advance the row counter over axes 1..D.
+            let mut d = 1;
+            loop {
+                if d == D {
+                    return;
+                }
+                row[d] += 1;
+                if row[d] <= hi[d] {
+                    break;
+                }
+                row[d] = lo[d];
+                d += 1;
+            }
+        }
+    }
+}
+
+/// Neighbours of each point of a query phase within a phase of data points, in CSR form, with cached kernel values.
+#[derive(Clone, Debug, Default)]
+pub struct NeighborList<const D: usize> {
+    offsets: Vec<u32>,
+    indices: Vec<u32>,
+    /// `W(x_i − x_j)` per stored pair.
+    w: Vec<Real>,
+    /// `∇_i W(x_i − x_j)` per stored pair.
+    grad_w: Vec<Vector<D>>,
+}
+
+impl<const D: usize> NeighborList<D> {
+    /// Finds, for every `queries[i]`, the points `data[j]` of `grid` with `|queries[i] − data[j]| < radius`.
+    /// With `same_set`, `queries` and `data` are the same phase and `j = i` is left out (the self term is added
+    /// explicitly where a sum includes it).
+    pub fn build(queries: &[Vector<D>], data: &[Vector<D>], grid: &Grid<D>, radius: Real, same_set: bool) -> Self {
+        let r2 = radius * radius;
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = queries
+            .par_chunks(QUERY_CHUNK)
+            .enumerate()
+            .map(|(c, chunk)| {
+                let mut counts = Vec::with_capacity(chunk.len());
+                let mut idx = Vec::with_capacity(chunk.len() * 24);
+                for (k, p) in chunk.iter().enumerate() {
+                    let i = (c * QUERY_CHUNK + k) as u32;
+                    let before = idx.len();
+                    grid.for_each_candidate(p, |j| {
+                        if (same_set && j == i) || (p - data[j as usize]).norm_squared() >= r2 {
+                            return;
+                        }
+                        idx.push(j);
+                    });
+                    counts.push((idx.len() - before) as u32);
+                }
+                (counts, idx)
+            })
+            .collect();
+        let total: usize = chunks.iter().map(|(_, idx)| idx.len()).sum();
+        let mut offsets = Vec::with_capacity(queries.len() + 1);
+        let mut indices = Vec::with_capacity(total);
+        offsets.push(0u32);
+        for (counts, idx) in chunks {
+            for n in counts {
+                offsets.push(offsets.last().unwrap() + n);
+            }
+            indices.extend_from_slice(&idx);
+        }
+        Self { offsets, indices, w: Vec::new(), grad_w: Vec::new() }
+    }
+
+    /// Evaluates and caches `W` and `∇W` for every stored pair.
+    pub fn cache_kernel(&mut self, queries: &[Vector<D>], data: &[Vector<D>], kernel: &CubicSpline<D>) {
+        let n = self.indices.len();
+        self.w.resize(n, 0.0);
+        self.grad_w.resize(n, Vector::<D>::zeros());
+        let offsets = &self.offsets;
+        let indices = &self.indices;
+        // Split the pair arrays at particle boundaries so each task writes its own contiguous slice.
+        let mut w_rest: &mut [Real] = &mut self.w;
+        let mut g_rest: &mut [Vector<D>] = &mut self.grad_w;
+        let mut tasks = Vec::new();
+        for (c, chunk) in queries.chunks(QUERY_CHUNK).enumerate() {
+            let i0 = c * QUERY_CHUNK;
+            let i1 = i0 + chunk.len();
+            let len = (offsets[i1] - offsets[i0]) as usize;
+            let (w_head, w_tail) = std::mem::take(&mut w_rest).split_at_mut(len);
+            let (g_head, g_tail) = std::mem::take(&mut g_rest).split_at_mut(len);
+            w_rest = w_tail;
+            g_rest = g_tail;
+            tasks.push((i0, i1, w_head, g_head));
+        }
+        tasks.into_par_iter().for_each(|(i0, i1, w, g)| {
+            let base = offsets[i0] as usize;
+            for i in i0..i1 {
+                for p in offsets[i] as usize..offsets[i + 1] as usize {
+                    let x = queries[i] - data[indices[p] as usize];
+                    w[p - base] = kernel.w(&x);
+                    g[p - base] = kernel.grad_w(&x);
+                }
+            }
+        });
+    }
+
+    /// Number of query points.
+    pub fn len(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    /// True if there are no query points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Total number of stored pairs.
+    pub fn pair_count(&self) -> usize {
+        self.indices.len()
+    }
+
+    /// Range of pair slots of query point `i`.
+    #[inline]
+    pub fn range(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i] as usize..self.offsets[i + 1] as usize
+    }
+
+    /// Neighbour indices of query point `i`.
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.indices[self.range(i)]
+    }
+
+    /// Neighbour index stored in pair slot `p`.
+    #[inline]
+    pub fn index(&self, p: usize) -> usize {
+        self.indices[p] as usize
+    }
+
+    /// Cached `W` of pair slot `p` (after [`cache_kernel`](Self::cache_kernel)).
+    #[inline]
+    pub fn w(&self, p: usize) -> Real {
+        self.w[p]
+    }
+
+    /// Cached `∇_i W` of pair slot `p` (after [`cache_kernel`](Self::cache_kernel)).
+    #[inline]
+    pub fn grad_w(&self, p: usize) -> &Vector<D> {
+        &self.grad_w[p]
+    }
+
+    /// Bytes held by the lists and caches (for memory estimates).
+    pub fn heap_bytes(&self) -> usize {
+        self.offsets.capacity() * 4
+            + self.indices.capacity() * 4
+            + self.w.capacity() * 8
+            + self.grad_w.capacity() * std::mem::size_of::<Vector<D>>()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brute_force<const D: usize>(q: &[Vector<D>], data: &[Vector<D>], r: Real, same: bool) -> Vec<Vec<u32>> {
+        q.iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let mut v: Vec<u32> = (0..data.len() as u32)
+                    .filter(|&j| !(same && j as usize == i) && (p - data[j as usize]).norm_squared() < r * r)
+                    .collect();
+                v.sort();
+                v
+            })
+            .collect()
+    }
+
+    fn check<const D: usize>(q: &[Vector<D>], data: &[Vector<D>], r: Real, same: bool) {
+        let grid = Grid::build(data, r);
+        let list = NeighborList::build(q, data, &grid, r, same);
+        let expected = brute_force(q, data, r, same);
+        assert_eq!(list.len(), q.len());
+        for (i, e) in expected.iter().enumerate() {
+            let mut got = list.of(i).to_vec();
+            got.sort();
+            assert_eq!(&got, e, "neighbours of point {i} at {:?}", q[i]);
+        }
+    }
+
+    fn random_points<const D: usize>(n: usize, scale: Real, seed: &mut u64) -> Vec<Vector<D>> {
+        (0..n)
+            .map(|_| {
+                Vector::<D>::from_fn(|_, _| {
+                    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((*seed >> 11) as Real / (1u64 << 53) as Real - 0.3) * scale
+                })
+            })
+            .collect()
+    }
+
+    fn lattice<const D: usize>(n: usize, s: Real) -> Vec<Vector<D>> {
+        let total = n.pow(D as u32);
+        (0..total)
+            .map(|mut k| {
+                Vector::<D>::from_fn(|_, _| {
+                    let c = k % n;
+                    k /= n;
+                    c as Real * s
+                })
+            })
+            .collect()
+    }
+
+    fn suite<const D: usize>() {
+        let mut seed = 7;
+        let r = 0.1;
+        let pts = random_points::<D>(if D == 2 { 2000 } else { 3000 }, 1.0, &mut seed);
+        check(&pts, &pts, r, true);
+        // Lattice with spacing r/2: many points lie exactly on cell borders and at distance exactly r.
+        let lat = lattice::<D>(if D == 2 { 30 } else { 12 }, r / 2.0);
+        check(&lat, &lat, r, true);
+        // Points far outside the box of the data, and a cross-phase query.
+        let mut q = random_points::<D>(500, 1.0, &mut seed);
+        q.extend(random_points::<D>(20, 1e4, &mut seed));
+        q.push(Vector::<D>::repeat(-1e6));
+        check(&q, &pts, r, false);
+        let mut far = pts.clone();
+        far.push(Vector::<D>::repeat(5e3));
+        far.push(Vector::<D>::repeat(5e3 + 0.05));
+        check(&far, &far, r, true);
+        // Empty sets.
+        check::<D>(&[], &pts, r, false);
+        check::<D>(&pts[..10], &[], r, false);
+    }
+
+    #[test]
+    fn grid_matches_brute_force_2d() {
+        suite::<2>();
+    }
+
+    #[test]
+    fn grid_matches_brute_force_3d() {
+        suite::<3>();
+    }
+
+    #[test]
+    fn kernel_cache_matches_direct_evaluation() {
+        let mut seed = 3;
+        let pts = random_points::<3>(2000, 1.0, &mut seed);
+        let k = CubicSpline::<3>::new(0.12);
+        let grid = Grid::build(&pts, k.support());
+        let mut list = NeighborList::build(&pts, &pts, &grid, k.support(), true);
+        list.cache_kernel(&pts, &pts, &k);
+        for i in 0..pts.len() {
+            for p in list.range(i) {
+                let x = pts[i] - pts[list.index(p)];
+                assert_eq!(list.w(p), k.w(&x));
+                assert_eq!(*list.grad_w(p), k.grad_w(&x));
+            }
+        }
+    }
+}

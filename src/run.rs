@@ -1,0 +1,106 @@
+//! Drives a [`Simulation`] to an end time and hands each step to observers (recording, tables, progress bar,
+//! study probes). Observers only read; the solver never sees them.
+//!
+//! On every way out (end time, a stop request such as Ctrl-C, an unstable step, an observer's error) every
+//! observer is finished, so everything recorded up to that point is on disk.
+
+use crate::math::Real;
+use crate::solver::{SimError, Simulation, StepStats};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Something that watches a run.
+pub trait Observer<const D: usize> {
+    /// Called once before the first step with the initial state.
+    fn start(&mut self, _sim: &Simulation<D>) -> anyhow::Result<()> {
+        Ok(())
+    }
+    /// Called after every step.
+    fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()>;
+    /// Called once at the end of the run, whatever the outcome: flush and close files here.
+    fn finish(&mut self, _sim: &Simulation<D>) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// How a run ended.
+#[derive(Debug)]
+pub enum Outcome {
+    /// Reached the end time.
+    Completed,
+    /// Stopped on request (Ctrl-C) after the given step.
+    Interrupted,
+}
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The simulation became unstable (outputs were flushed).
+    #[error(transparent)]
+    Unstable(#[from] SimError),
+    /// An observer failed (for example a disk error).
+    #[error("output error: {0:#}")]
+    Output(anyhow::Error),
+}
+
+/// Runs `sim` until `end_time` (or until `stop` is set), passing every step to `observers`.
+///
+/// Non-convergence of a solver is recorded in every step's statistics and warned about once on stderr.
+pub fn run<const D: usize>(
+    sim: &mut Simulation<D>,
+    end_time: Real,
+    observers: &mut [&mut dyn Observer<D>],
+    stop: Option<&AtomicBool>,
+) -> Result<Outcome, RunError> {
+    let result = run_inner(sim, end_time, observers, stop);
+    let mut finish_error = None;
+    for o in observers.iter_mut() {
+        if let Err(e) = o.finish(sim) {
+            finish_error.get_or_insert(e);
+        }
+    }
+    match (result, finish_error) {
+        (Err(e), _) => Err(e),
+        (Ok(_), Some(e)) => Err(RunError::Output(e)),
+        (Ok(o), None) => Ok(o),
+    }
+}
+
+fn run_inner<const D: usize>(
+    sim: &mut Simulation<D>,
+    end_time: Real,
+    observers: &mut [&mut dyn Observer<D>],
+    stop: Option<&AtomicBool>,
+) -> Result<Outcome, RunError> {
+    for o in observers.iter_mut() {
+        o.start(sim).map_err(RunError::Output)?;
+    }
+    let mut warned_pressure = false;
+    let mut warned_cg = false;
+    // Stop within half a step of the end time.
+    while sim.time() < end_time - 0.5 * sim.next_dt() {
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            return Ok(Outcome::Interrupted);
+        }
+        let stats = sim.step()?;
+        if !stats.pressure.converged && !warned_pressure {
+            warned_pressure = true;
+            eprintln!(
+                "warning: pressure solve did not converge at step {} (t = {:.4} s): average density error {:.3e} after {} iterations (tolerance {:.1e}); later steps are in the step table",
+                stats.step, stats.time, stats.pressure.density_error_avg, stats.pressure.iterations, sim.settings().pressure.tolerance
+            );
+        }
+        if let Some(cg) = stats.velocity.as_ref().filter(|c| !c.converged) {
+            if !warned_cg {
+                warned_cg = true;
+                eprintln!(
+                    "warning: implicit velocity solve did not converge at step {} (t = {:.4} s): residual {:.3e} after {} iterations; later steps are in the step table",
+                    stats.step, stats.time, cg.residual, cg.iterations
+                );
+            }
+        }
+        for o in observers.iter_mut() {
+            o.observe(sim, &stats).map_err(RunError::Output)?;
+        }
+    }
+    Ok(Outcome::Completed)
+}

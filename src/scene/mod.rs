@@ -1,0 +1,270 @@
+//! The JSON scene format: what a user writes to describe a simulation.
+//!
+//! Every struct denies unknown fields, so a misspelt key is an error naming the key rather than a silently ignored
+//! setting. [`Scene::from_json`] parses and validates; [`Scene::validate`] checks every value against its allowed
+//! range and reports the first violation with the field's path (for example `fluid_blocks[1].max`).
+//!
+//! ```
+//! let scene = porous_sph::scene::Scene::from_json(r#"{
+//!     "dim": 2, "particle_radius": 0.01, "end_time": 0.1,
+//!     "fluid_blocks": [{"min": [0.0, 0.0], "max": [0.2, 0.2]}],
+//!     "boundaries": [{"tank": {"min": [0.0, 0.0], "max": [0.5, 0.4]}}]
+//! }"#).unwrap();
+//! assert_eq!(scene.dim, 2);
+//! ```
+
+mod sampling;
+mod validate;
+
+pub use sampling::{sample_boundaries, sample_fluid, FluidSample, BOUNDARY_LAYERS};
+
+use crate::math::Real;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Errors in a scene: unreadable, malformed, or a value outside its allowed range.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("cannot read scene file {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Malformed JSON, a missing or unknown field, or a value of the wrong type.
+    #[error("malformed scene: {0}")]
+    Parse(#[from] serde_json::Error),
+    /// A value outside its allowed range.
+    #[error("scene field `{field}`: {message}")]
+    Invalid {
+        /// Path of the field, e.g. `fluid_blocks[0].min`.
+        field: String,
+        /// What is wrong and what is allowed.
+        message: String,
+    },
+}
+
+impl SceneError {
+    pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
+        SceneError::Invalid { field: field.into(), message: message.into() }
+    }
+}
+
+/// A complete simulation description.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Space dimension, 2 or 3.
+    pub dim: usize,
+    /// Particle radius `r` in metres; spacing is `2r`, kernel support `H = 4r`.
+    pub particle_radius: Real,
+    /// Gravity in m/s², `dim` components. Default: −9.81 along the last axis.
+    #[serde(default)]
+    pub gravity: Option<Vec<Real>>,
+    /// Simulated time at which the run ends, in seconds.
+    pub end_time: Real,
+    /// Fixed or CFL-adaptive time step.
+    #[serde(default)]
+    pub time_step: TimeStep,
+    /// Fluid material.
+    #[serde(default)]
+    pub fluid: FluidMaterial,
+    /// Pressure solver (IISPH) settings.
+    #[serde(default)]
+    pub pressure_solver: PressureSolverSettings,
+    /// Implicit velocity (viscosity and coupling) solver settings.
+    #[serde(default)]
+    pub velocity_solver: VelocitySolverSettings,
+    /// Rectangular blocks filled with fluid particles.
+    #[serde(default)]
+    pub fluid_blocks: Vec<FluidBlock>,
+    /// Static walls and containers.
+    #[serde(default)]
+    pub boundaries: Vec<Boundary>,
+    /// Stability guard.
+    #[serde(default)]
+    pub stability: StabilitySettings,
+    /// What is written and how often.
+    #[serde(default)]
+    pub output: OutputSettings,
+}
+
+/// How the time step is chosen.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum TimeStep {
+    /// A fixed step in seconds: `{"fixed": 0.001}`.
+    Fixed(Real),
+    /// `Δt = number · 2r / v_max`, clamped to `[min_dt, max_dt]`: `{"cfl": {"number": 0.4, ...}}`.
+    Cfl {
+        /// CFL number, in (0, 1].
+        number: Real,
+        /// Smallest allowed step in seconds.
+        min_dt: Real,
+        /// Largest allowed step in seconds.
+        max_dt: Real,
+    },
+}
+
+impl Default for TimeStep {
+    fn default() -> Self {
+        TimeStep::Fixed(1e-3)
+    }
+}
+
+/// Fluid material parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FluidMaterial {
+    /// Rest density `ρ_f⁰` in kg/m³.
+    pub rest_density: Real,
+    /// Dynamic viscosity `μ` in Pa·s (Eq. 18); 0 switches the viscosity term off.
+    pub viscosity: Real,
+}
+
+impl Default for FluidMaterial {
+    fn default() -> Self {
+        Self { rest_density: 1000.0, viscosity: 0.01 }
+    }
+}
+
+/// IISPH settings (Ihmsen et al. 2014, MODEL.md Sec. 3.2).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PressureSolverSettings {
+    /// Average relative density error at which the solve stops (default 0.05 %).
+    pub tolerance: Real,
+    /// Minimum number of Jacobi iterations.
+    pub min_iterations: usize,
+    /// Maximum number of Jacobi iterations.
+    pub max_iterations: usize,
+    /// Jacobi relaxation factor ω.
+    pub omega: Real,
+}
+
+impl Default for PressureSolverSettings {
+    fn default() -> Self {
+        Self { tolerance: 5e-4, min_iterations: 2, max_iterations: 100, omega: 0.5 }
+    }
+}
+
+/// Conjugate-gradient settings of the implicit velocity system (Eq. 23).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VelocitySolverSettings {
+    /// Relative residual `‖r‖ / ‖b‖` at which CG stops.
+    pub tolerance: Real,
+    /// Maximum number of CG iterations.
+    pub max_iterations: usize,
+}
+
+impl Default for VelocitySolverSettings {
+    fn default() -> Self {
+        Self { tolerance: 1e-4, max_iterations: 100 }
+    }
+}
+
+/// An axis-aligned block of fluid, sampled on a lattice of spacing `2r` starting `r` inside `min`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FluidBlock {
+    /// Lower corner in metres.
+    pub min: Vec<Real>,
+    /// Upper corner in metres.
+    pub max: Vec<Real>,
+    /// Initial velocity in m/s (default at rest).
+    #[serde(default)]
+    pub velocity: Option<Vec<Real>>,
+}
+
+/// A static wall shape, sampled as [`BOUNDARY_LAYERS`] layers of boundary particles.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Boundary {
+    /// A container whose inner faces are the box `[min, max]`; the walls lie outside it.
+    Tank(TankShape),
+    /// A solid obstacle filling `[min, max]` (walls sampled inside it); fluid stays outside.
+    Box(BoxShape),
+}
+
+/// A container.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TankShape {
+    /// Inner lower corner.
+    pub min: Vec<Real>,
+    /// Inner upper corner.
+    pub max: Vec<Real>,
+    /// Leave the top (the face at `max` along the last axis) open.
+    #[serde(default)]
+    pub open_top: bool,
+}
+
+/// A solid obstacle.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BoxShape {
+    /// Lower corner.
+    pub min: Vec<Real>,
+    /// Upper corner.
+    pub max: Vec<Real>,
+}
+
+/// When a run counts as unstable.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct StabilitySettings {
+    /// Speed in m/s above which the run stops as unstable. Default: `20 √(|g| L)` with `L` the extent of the scene
+    /// along gravity (free fall over the whole scene reaches only `√(2 |g| L)`).
+    pub runaway_speed: Option<Real>,
+}
+
+/// Output settings.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Simulated seconds between particle frames in the recording.
+    pub frame_interval: Real,
+    /// Simulated seconds between particle snapshots in `particles.parquet`; `null` writes none.
+    pub snapshot_interval: Option<Real>,
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        Self { frame_interval: 1.0 / 60.0, snapshot_interval: Some(0.1) }
+    }
+}
+
+impl Scene {
+    /// Parses a scene from JSON and validates it.
+    pub fn from_json(text: &str) -> Result<Self, SceneError> {
+        let scene: Scene = serde_json::from_str(text)?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Reads, parses and validates a scene file.
+    pub fn from_file(path: &Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| SceneError::Io { path: path.display().to_string(), source })?;
+        Self::from_json(&text)
+    }
+
+    /// The gravity vector as given, or −9.81 m/s² along the last axis.
+    pub fn gravity_components(&self) -> Vec<Real> {
+        self.gravity.clone().unwrap_or_else(|| {
+            let mut g = vec![0.0; self.dim];
+            if let Some(last) = g.last_mut() {
+                *last = -9.81;
+            }
+            g
+        })
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        validate::validate(self)
+    }
+}

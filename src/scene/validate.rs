@@ -1,0 +1,180 @@
+//! Range checks for every scene value, each error naming the field and the allowed range.
+
+use super::{Boundary, Scene, SceneError, TimeStep};
+use crate::math::Real;
+
+/// Largest number of particles a scene may create (a guard against a radius typo that would exhaust memory).
+pub const MAX_PARTICLES: f64 = 5.0e7;
+
+fn positive(field: &str, v: Real) -> Result<(), SceneError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(field, format!("must be a finite number > 0 (got {v})")))
+    }
+}
+
+fn in_range(field: &str, v: Real, lo: Real, hi: Real, what: &str) -> Result<(), SceneError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(SceneError::invalid(field, format!("must be {what} (got {v})")))
+    }
+}
+
+fn vector(field: &str, v: &[Real], dim: usize) -> Result<(), SceneError> {
+    if v.len() != dim {
+        return Err(SceneError::invalid(field, format!("must have {dim} components (dim = {dim}), got {}", v.len())));
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(SceneError::invalid(field, format!("components must be finite (got {x})")));
+    }
+    Ok(())
+}
+
+/// Checks `min < max` componentwise with room for at least one particle spacing.
+fn box_corners(field: &str, min: &[Real], max: &[Real], dim: usize, spacing: Real) -> Result<(), SceneError> {
+    vector(&format!("{field}.min"), min, dim)?;
+    vector(&format!("{field}.max"), max, dim)?;
+    for d in 0..dim {
+        if max[d] - min[d] < spacing * (1.0 - 1e-9) {
+            return Err(SceneError::invalid(
+                format!("{field}.max"),
+                format!(
+                    "must exceed `min` by at least one particle spacing 2r = {spacing} along axis {d} (got {} .. {})",
+                    min[d], max[d]
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn inside(min: &[Real], max: &[Real], outer_min: &[Real], outer_max: &[Real], tol: Real) -> bool {
+    (0..min.len()).all(|d| min[d] >= outer_min[d] - tol && max[d] <= outer_max[d] + tol)
+}
+
+fn overlaps(min: &[Real], max: &[Real], other_min: &[Real], other_max: &[Real], tol: Real) -> bool {
+    (0..min.len()).all(|d| min[d] < other_max[d] - tol && max[d] > other_min[d] + tol)
+}
+
+pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
+    if s.dim != 2 && s.dim != 3 {
+        return Err(SceneError::invalid("dim", format!("must be 2 or 3 (got {})", s.dim)));
+    }
+    let dim = s.dim;
+    positive("particle_radius", s.particle_radius)?;
+    let spacing = 2.0 * s.particle_radius;
+    positive("end_time", s.end_time)?;
+    in_range("end_time", s.end_time, 0.0, 1e6, "at most 1e6 s")?;
+    if let Some(g) = &s.gravity {
+        vector("gravity", g, dim)?;
+    }
+    match &s.time_step {
+        TimeStep::Fixed(dt) => {
+            positive("time_step.fixed", *dt)?;
+            in_range("time_step.fixed", *dt, 0.0, 1.0, "in (0, 1] seconds")?;
+        }
+        TimeStep::Cfl { number, min_dt, max_dt } => {
+            positive("time_step.cfl.number", *number)?;
+            in_range("time_step.cfl.number", *number, 0.0, 1.0, "in (0, 1]")?;
+            positive("time_step.cfl.min_dt", *min_dt)?;
+            positive("time_step.cfl.max_dt", *max_dt)?;
+            in_range("time_step.cfl.max_dt", *max_dt, *min_dt, 1.0, &format!("in [min_dt = {min_dt}, 1] seconds"))?;
+        }
+    }
+    positive("fluid.rest_density", s.fluid.rest_density)?;
+    in_range("fluid.viscosity", s.fluid.viscosity, 0.0, 1e6, "in [0, 1e6] Pa·s")?;
+    let p = &s.pressure_solver;
+    in_range("pressure_solver.tolerance", p.tolerance, 1e-9, 0.1, "in [1e-9, 0.1] (a relative density error)")?;
+    if p.min_iterations < 1 || p.min_iterations > p.max_iterations {
+        return Err(SceneError::invalid(
+            "pressure_solver.min_iterations",
+            format!("must be in [1, max_iterations = {}] (got {})", p.max_iterations, p.min_iterations),
+        ));
+    }
+    if p.max_iterations > 100_000 {
+        return Err(SceneError::invalid(
+            "pressure_solver.max_iterations",
+            format!("must be at most 100000 (got {})", p.max_iterations),
+        ));
+    }
+    in_range("pressure_solver.omega", p.omega, 1e-3, 1.0, "in [0.001, 1]")?;
+    let v = &s.velocity_solver;
+    in_range("velocity_solver.tolerance", v.tolerance, 1e-14, 0.1, "in [1e-14, 0.1]")?;
+    if v.max_iterations < 1 || v.max_iterations > 100_000 {
+        return Err(SceneError::invalid(
+            "velocity_solver.max_iterations",
+            format!("must be in [1, 100000] (got {})", v.max_iterations),
+        ));
+    }
+    if let Some(speed) = s.stability.runaway_speed {
+        positive("stability.runaway_speed", speed)?;
+    }
+    positive("output.frame_interval", s.output.frame_interval)?;
+    if let Some(dt) = s.output.snapshot_interval {
+        positive("output.snapshot_interval", dt)?;
+    }
+
+    // Boundaries.
+    let mut particle_estimate = 0.0;
+    for (k, b) in s.boundaries.iter().enumerate() {
+        let (field, min, max) = match b {
+            Boundary::Tank(t) => (format!("boundaries[{k}].tank"), &t.min, &t.max),
+            Boundary::Box(b) => (format!("boundaries[{k}].box"), &b.min, &b.max),
+        };
+        box_corners(&field, min, max, dim, spacing)?;
+        let wall = 2.0 * super::BOUNDARY_LAYERS as Real * spacing;
+        let cells: f64 = (0..dim).map(|d| (max[d] - min[d] + wall) / spacing + 1.0).product();
+        let interior: f64 = (0..dim).map(|d| ((max[d] - min[d]) / spacing - 1.0).max(0.0)).product();
+        particle_estimate += cells - interior;
+    }
+
+    // Fluid.
+    if s.fluid_blocks.is_empty() {
+        return Err(SceneError::invalid("fluid_blocks", "the scene has no fluid: give at least one block"));
+    }
+    let tol = 1e-9 * spacing.max(1.0);
+    for (k, b) in s.fluid_blocks.iter().enumerate() {
+        let field = format!("fluid_blocks[{k}]");
+        box_corners(&field, &b.min, &b.max, dim, spacing)?;
+        if let Some(v) = &b.velocity {
+            vector(&format!("{field}.velocity"), v, dim)?;
+        }
+        particle_estimate += (0..dim).map(|d| (b.max[d] - b.min[d]) / spacing).product::<f64>();
+        let tanks: Vec<_> = s
+            .boundaries
+            .iter()
+            .filter_map(|b| if let Boundary::Tank(t) = b { Some(t) } else { None })
+            .collect();
+        if !tanks.is_empty() && !tanks.iter().any(|t| inside(&b.min, &b.max, &t.min, &t.max, tol)) {
+            return Err(SceneError::invalid(
+                field,
+                format!(
+                    "lies (partly) outside every tank: min {:?}, max {:?} must be inside a tank's inner box",
+                    b.min, b.max
+                ),
+            ));
+        }
+        for (j, o) in s.boundaries.iter().enumerate() {
+            if let Boundary::Box(o) = o {
+                if overlaps(&b.min, &b.max, &o.min, &o.max, tol) {
+                    return Err(SceneError::invalid(
+                        field,
+                        format!("overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})", o.min, o.max),
+                    ));
+                }
+            }
+        }
+    }
+    if particle_estimate > MAX_PARTICLES {
+        return Err(SceneError::invalid(
+            "particle_radius",
+            format!(
+                "{} would create about {particle_estimate:.3e} particles; at most {MAX_PARTICLES:.0e} are allowed",
+                s.particle_radius
+            ),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,409 @@
+//! The time step of MODEL.md Sec. 3.5 for the fluid phase with static boundaries.
+//!
+//! 1. neighbour search (fluid–fluid, fluid–boundary) and kernel caches;
+//! 2. densities (Eq. 1);
+//! 3. gravity;
+//! 4. the implicit velocity system (Eq. 23) with the terms the scene needs (viscosity, Eq. 18);
+//! 5. the IISPH pressure solve (Eq. 5) on the predicted velocities, and the pressure accelerations;
+//! 6. symplectic Euler: `v ← v + Δt a_p`, `x ← x + Δt v`.
+//!
+//! A term the scene does not need is not evaluated (zero viscosity: no velocity solve), and the per-step
+//! [`StepStats`] report the time of each part, so the saving is visible. The solver knows nothing of outputs:
+//! observers read [`Simulation`]'s state through its accessors and the returned statistics.
+
+use crate::kernel::CubicSpline;
+use crate::math::{max_deterministic, sum_deterministic, vector_from_slice, Real, Vector};
+use crate::model::{density, implicit, pressure, viscosity};
+use crate::neighbors::{Grid, NeighborList};
+use crate::particles::{BoundaryParticles, FluidParticles};
+use crate::scene::{self, PressureSolverSettings, Scene, SceneError, TimeStep, VelocitySolverSettings};
+use std::time::Instant;
+
+/// Steps between re-sorting the fluid particles by grid cell for memory locality.
+pub const RESORT_INTERVAL: u64 = 16;
+
+/// Statistics of one time step.
+#[derive(Clone, Debug, Default)]
+pub struct StepStats {
+    /// Step number, starting at 1.
+    pub step: u64,
+    /// Simulated time at the end of the step.
+    pub time: Real,
+    /// Time step used.
+    pub dt: Real,
+    /// Pressure solve.
+    pub pressure: pressure::PressureStats,
+    /// Implicit velocity solve (`None` when the scene has no implicit term).
+    pub velocity: Option<implicit::CgStats>,
+    /// `Σ ½ m v²` after the step.
+    pub kinetic_energy: Real,
+    /// Largest particle speed after the step.
+    pub max_speed: Real,
+    /// Fluid volume inside porous bodies (0 without solids).
+    pub absorbed_volume: Real,
+    /// Wall-clock milliseconds of the parts of the step.
+    pub timing: StepTiming,
+}
+
+/// Wall-clock milliseconds per part of the step.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepTiming {
+    /// Neighbour search, re-sorting and kernel caches.
+    pub neighbors_ms: Real,
+    /// Densities.
+    pub density_ms: Real,
+    /// Implicit velocity solve (viscosity and coupling).
+    pub velocity_ms: Real,
+    /// Pressure solve.
+    pub pressure_ms: Real,
+    /// Integration and statistics.
+    pub integrate_ms: Real,
+    /// The whole step.
+    pub total_ms: Real,
+}
+
+/// A simulation that cannot go on.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// NaN or runaway speed.
+    #[error("simulation became unstable at step {step}, t = {time:.6} s: {reason} (particle id {id} at {position:?})")]
+    Unstable {
+        /// Step at which it was detected.
+        step: u64,
+        /// Simulated time.
+        time: Real,
+        /// What went wrong.
+        reason: String,
+        /// The first offending particle.
+        id: u32,
+        /// Its position.
+        position: Vec<Real>,
+    },
+}
+
+/// Solver settings taken from a scene.
+#[derive(Clone, Debug)]
+pub struct Settings<const D: usize> {
+    /// Particle radius `r`.
+    pub particle_radius: Real,
+    /// Gravity.
+    pub gravity: Vector<D>,
+    /// Time step policy.
+    pub time_step: TimeStep,
+    /// `ρ_f⁰`.
+    pub rest_density: Real,
+    /// Dynamic viscosity `μ` of Eq. 18.
+    pub viscosity: Real,
+    /// IISPH settings.
+    pub pressure: PressureSolverSettings,
+    /// CG settings.
+    pub velocity: VelocitySolverSettings,
+    /// Speed above which the run is unstable.
+    pub runaway_speed: Real,
+}
+
+/// A running simulation in `D` dimensions.
+pub struct Simulation<const D: usize> {
+    settings: Settings<D>,
+    kernel: CubicSpline<D>,
+    fluid: FluidParticles<D>,
+    boundary: BoundaryParticles<D>,
+    boundary_grid: Grid<D>,
+    fluid_fluid: NeighborList<D>,
+    fluid_boundary: NeighborList<D>,
+    time: Real,
+    step: u64,
+    v_star: Vec<Vector<D>>,
+    accel: Vec<Vector<D>>,
+    cg_work: implicit::CgWorkspace<D>,
+    pressure_work: pressure::PressureWorkspace<D>,
+}
+
+impl<const D: usize> Simulation<D> {
+    /// Builds the simulation of a validated scene. The scene's `dim` must equal `D`.
+    pub fn from_scene(scene: &Scene) -> Result<Self, SceneError> {
+        scene.validate()?;
+        if scene.dim != D {
+            return Err(SceneError::invalid("dim", format!("is {}, but a {D}D simulation was requested", scene.dim)));
+        }
+        let r = scene.particle_radius;
+        let kernel = CubicSpline::<D>::for_particle_radius(r);
+        let gravity = vector_from_slice::<D>(&scene.gravity_components()).expect("validated");
+        let rest_density = scene.fluid.rest_density;
+
+        let boundary_position = scene::sample_boundaries::<D>(scene);
+        let boundary_volume = density::boundary_volumes(&boundary_position, &kernel);
+        let boundary = BoundaryParticles { position: boundary_position, volume: boundary_volume };
+
+        let sample = scene::sample_fluid::<D>(scene);
+        if sample.position.is_empty() {
+            return Err(SceneError::invalid("fluid_blocks", "the blocks hold no fluid particle"));
+        }
+        // Initial pressures: hydrostatic below the top of each particle's column of fluid (a warm start only).
+        let top = sample.position.iter().map(|x| x[D - 1]).fold(Real::NEG_INFINITY, Real::max) + r;
+        let g = gravity.norm();
+        let mass = rest_density * (2.0 * r).powi(D as i32);
+        let mut fluid = FluidParticles::default();
+        for (k, (x, v)) in sample.position.iter().zip(&sample.velocity).enumerate() {
+            let depth = if gravity[D - 1] < 0.0 { (top - x[D - 1]).max(0.0) } else { 0.0 };
+            fluid.push(k as u32, *x, *v, mass, rest_density, rest_density * g * depth);
+        }
+
+        // Default runaway speed: 20 √(|g| L), L the extent of the scene along the last axis.
+        let (lo, hi) = fluid.position.iter().chain(&boundary.position).fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), x| {
+            (lo.min(x[D - 1]), hi.max(x[D - 1]))
+        });
+        let extent = (hi - lo).max(4.0 * r);
+        let speed_scale = (g.max(1.0) * extent).sqrt();
+        let max_start_speed = sample.velocity.iter().map(|v| v.norm()).fold(0.0, Real::max);
+        let runaway_speed = scene.stability.runaway_speed.unwrap_or(20.0 * speed_scale + 10.0 * max_start_speed);
+
+        let boundary_grid = Grid::build(&boundary.position, kernel.support());
+        Ok(Self {
+            settings: Settings {
+                particle_radius: r,
+                gravity,
+                time_step: scene.time_step.clone(),
+                rest_density,
+                viscosity: scene.fluid.viscosity,
+                pressure: scene.pressure_solver.clone(),
+                velocity: scene.velocity_solver.clone(),
+                runaway_speed,
+            },
+            kernel,
+            fluid,
+            boundary,
+            boundary_grid,
+            fluid_fluid: NeighborList::default(),
+            fluid_boundary: NeighborList::default(),
+            time: 0.0,
+            step: 0,
+            v_star: Vec::new(),
+            accel: Vec::new(),
+            cg_work: Default::default(),
+            pressure_work: Default::default(),
+        })
+    }
+
+    /// Solver settings.
+    pub fn settings(&self) -> &Settings<D> {
+        &self.settings
+    }
+
+    /// Mutable solver settings (benchmarks and studies change tolerances between steps).
+    pub fn settings_mut(&mut self) -> &mut Settings<D> {
+        &mut self.settings
+    }
+
+    /// The kernel.
+    pub fn kernel(&self) -> &CubicSpline<D> {
+        &self.kernel
+    }
+
+    /// Fluid particles (read-only).
+    pub fn fluid(&self) -> &FluidParticles<D> {
+        &self.fluid
+    }
+
+    /// Boundary samples (read-only).
+    pub fn boundary(&self) -> &BoundaryParticles<D> {
+        &self.boundary
+    }
+
+    /// Simulated time.
+    pub fn time(&self) -> Real {
+        self.time
+    }
+
+    /// Steps taken.
+    pub fn step_count(&self) -> u64 {
+        self.step
+    }
+
+    /// Fluid–fluid neighbour lists of the last step.
+    pub fn fluid_neighbors(&self) -> &NeighborList<D> {
+        &self.fluid_fluid
+    }
+
+    /// Bytes held by particles and neighbour lists (after the first step; estimated before it).
+    pub fn memory_bytes(&self) -> usize {
+        let pairs_estimate = if self.fluid_fluid.is_empty() {
+            self.fluid.len() * (4 + 8 + 8 * D) * if D == 2 { 16 } else { 40 }
+        } else {
+            self.fluid_fluid.heap_bytes() + self.fluid_boundary.heap_bytes()
+        };
+        self.fluid.heap_bytes() + self.boundary.len() * (8 * D + 8) + pairs_estimate + self.fluid.len() * 8 * D * 8
+    }
+
+    /// The time step the policy gives for the current velocities.
+    pub fn next_dt(&self) -> Real {
+        match self.settings.time_step {
+            TimeStep::Fixed(dt) => dt,
+            TimeStep::Cfl { number, min_dt, max_dt } => {
+                let v = &self.fluid.velocity;
+                let vmax = max_deterministic(v.len(), |i| v[i].norm());
+                let dt = if vmax > 0.0 { number * 2.0 * self.settings.particle_radius / vmax } else { max_dt };
+                dt.clamp(min_dt, max_dt)
+            }
+        }
+    }
+
+    /// Part 1 of the step: re-sort (every [`RESORT_INTERVAL`] steps), neighbour lists and kernel caches.
+    pub fn update_neighbors(&mut self) {
+        let h = self.kernel.support();
+        let mut grid = Grid::build(&self.fluid.position, h);
+        if self.step % RESORT_INTERVAL == 0 {
+            let order = grid.sorted_order().to_vec();
+            self.fluid.permute(&order);
+            grid = Grid::build(&self.fluid.position, h);
+        }
+        let x = &self.fluid.position;
+        self.fluid_fluid = NeighborList::build(x, x, &grid, h, true);
+        self.fluid_fluid.cache_kernel(x, x, &self.kernel);
+        self.fluid_boundary = NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
+        self.fluid_boundary.cache_kernel(x, &self.boundary.position, &self.kernel);
+    }
+
+    /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).
+    pub fn update_densities(&mut self) {
+        density::fluid_density(
+            &self.fluid.mass,
+            &self.fluid_fluid,
+            &self.fluid_boundary,
+            &self.boundary.volume,
+            self.settings.rest_density,
+            self.kernel.w_zero(),
+            &mut self.fluid.density,
+        );
+    }
+
+    /// Parts 3–4: gravity and the implicit velocity system; returns the CG statistics if a term was active.
+    /// Leaves `v*` in the velocity buffer used by the pressure solve.
+    pub fn solve_velocities(&mut self, dt: Real) -> Option<implicit::CgStats> {
+        let g = self.settings.gravity;
+        let n = self.fluid.len();
+        self.v_star.clear();
+        self.v_star.extend(self.fluid.velocity.iter().map(|v| v + g * dt));
+        if self.settings.viscosity <= 0.0 {
+            return None;
+        }
+        let visc = viscosity::Viscosity::new(
+            self.settings.viscosity,
+            self.kernel.support(),
+            &self.fluid_fluid,
+            &self.fluid.position,
+            &self.fluid.mass,
+            &self.fluid.density,
+        );
+        // Warm start v* + Δv of the previous step.
+        let mut v: Vec<Vector<D>> = (0..n).map(|i| self.v_star[i] + self.fluid.implicit_dv[i]).collect();
+        let stats = implicit::solve(
+            &self.fluid.mass,
+            &self.v_star,
+            dt,
+            &[&visc],
+            self.settings.velocity.tolerance,
+            self.settings.velocity.max_iterations,
+            &mut self.cg_work,
+            &mut v,
+        );
+        for i in 0..n {
+            self.fluid.implicit_dv[i] = v[i] - self.v_star[i];
+        }
+        self.v_star = v;
+        Some(stats)
+    }
+
+    /// Part 5: the pressure solve on `v*`; leaves the pressure accelerations for integration.
+    pub fn solve_pressure(&mut self, dt: Real) -> pressure::PressureStats {
+        let view = pressure::FluidView {
+            mass: &self.fluid.mass,
+            density: &self.fluid.density,
+            velocity: &self.v_star,
+            fluid: &self.fluid_fluid,
+            boundary: &self.fluid_boundary,
+            boundary_volume: &self.boundary.volume,
+            rest_density: self.settings.rest_density,
+        };
+        self.accel.resize(self.fluid.len(), Vector::<D>::zeros());
+        pressure::solve(&view, dt, &self.settings.pressure, &mut self.pressure_work, &mut self.fluid.pressure, &mut self.accel)
+    }
+
+    /// Part 6: symplectic Euler.
+    fn integrate(&mut self, dt: Real) {
+        use rayon::prelude::*;
+        let (v_star, accel) = (&self.v_star, &self.accel);
+        self.fluid.velocity.par_iter_mut().zip(self.fluid.position.par_iter_mut()).enumerate().for_each(|(i, (v, x))| {
+            *v = v_star[i] + accel[i] * dt;
+            *x += *v * dt;
+        });
+    }
+
+    /// Advances the simulation by one time step.
+    pub fn step(&mut self) -> Result<StepStats, SimError> {
+        let t0 = Instant::now();
+        let dt = self.next_dt();
+        self.update_neighbors();
+        let t1 = Instant::now();
+        self.update_densities();
+        let t2 = Instant::now();
+        let velocity = self.solve_velocities(dt);
+        let t3 = Instant::now();
+        let pressure = self.solve_pressure(dt);
+        let t4 = Instant::now();
+        self.integrate(dt);
+        self.step += 1;
+        self.time += dt;
+        let (v, m) = (&self.fluid.velocity, &self.fluid.mass);
+        let kinetic_energy = sum_deterministic(v.len(), |i| 0.5 * m[i] * v[i].norm_squared());
+        let max_speed = max_deterministic(v.len(), |i| v[i].norm());
+        self.check_stability(max_speed)?;
+        let t5 = Instant::now();
+        let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+        Ok(StepStats {
+            step: self.step,
+            time: self.time,
+            dt,
+            pressure,
+            velocity,
+            kinetic_energy,
+            max_speed,
+            absorbed_volume: 0.0,
+            timing: StepTiming {
+                neighbors_ms: ms(t0, t1),
+                density_ms: ms(t1, t2),
+                velocity_ms: ms(t2, t3),
+                pressure_ms: ms(t3, t4),
+                integrate_ms: ms(t4, t5),
+                total_ms: ms(t0, t5),
+            },
+        })
+    }
+
+    fn check_stability(&self, max_speed: Real) -> Result<(), SimError> {
+        if max_speed.is_finite() && max_speed <= self.settings.runaway_speed {
+            return Ok(());
+        }
+        let f = &self.fluid;
+        let bad = (0..f.len())
+            .find(|&i| {
+                !f.position[i].iter().all(|c| c.is_finite())
+                    || !f.velocity[i].iter().all(|c| c.is_finite())
+                    || f.velocity[i].norm() > self.settings.runaway_speed
+            })
+            .unwrap_or(0);
+        let speed = f.velocity[bad].norm();
+        let reason = if speed.is_finite() && f.position[bad].iter().all(|c| c.is_finite()) {
+            format!("speed {speed:.3e} m/s exceeds the runaway limit {:.3e} m/s", self.settings.runaway_speed)
+        } else {
+            "non-finite position or velocity (NaN/inf)".to_string()
+        };
+        Err(SimError::Unstable {
+            step: self.step,
+            time: self.time,
+            reason,
+            id: f.id[bad],
+            position: f.position[bad].iter().copied().collect(),
+        })
+    }
+}

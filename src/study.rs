@@ -1,0 +1,288 @@
+//! The study harness: the contract every validation study follows (DESIGN.md, "The study contract").
+//!
+//! A study binary calls [`Study::start`] with its name and gets its effective configuration (defaults, or the quick
+//! CI defaults with `--quick`, overridden field by field by `--config`), a [`Recorder`] and a [`TableWriter`] in
+//! the output directory. It runs its cases, records each comparison with [`Study::check`], and ends with
+//! [`Study::finish`], which writes `report.csv`, prints the checks and exits 0 if and only if every check passed.
+//!
+//! Exit codes: 0 all checks passed, 1 a check failed, 2 bad arguments or configuration, 3 a simulation became
+//! unstable (its outputs are flushed and the failure is in the report).
+
+use crate::output::{write_csv, Recorder, RrdTarget, TableWriter};
+use crate::math::Real;
+use anyhow::Context;
+use clap::Parser;
+use polars::prelude::{Column, DataFrame};
+use serde::{de::DeserializeOwned, Serialize};
+use std::path::PathBuf;
+
+/// Command-line flags shared by every study.
+#[derive(Parser, Debug, Clone)]
+pub struct StudyArgs {
+    /// CI size: coarse and short.
+    #[arg(long)]
+    pub quick: bool,
+    /// Output directory (default target/studies/<study>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// JSON file (or an inline JSON object) whose fields override the study's defaults.
+    #[arg(long)]
+    pub config: Option<String>,
+    /// Print the full effective configuration as JSON and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Do not write the Rerun recording.
+    #[arg(long)]
+    pub no_rrd: bool,
+    /// Number of rayon threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// A study's configuration: full defaults via `Default`, CI defaults via [`StudyConfig::quick`].
+pub trait StudyConfig: Serialize + DeserializeOwned + Default {
+    /// The configuration of `--quick`.
+    fn quick() -> Self;
+    /// Checks values beyond what serde checks (ranges); the message names the field.
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// One row of `report.csv`.
+#[derive(Clone, Debug)]
+pub struct Check {
+    /// Case within the study.
+    pub case: String,
+    /// What is compared.
+    pub check: String,
+    /// The measured value.
+    pub measured: Real,
+    /// The value physics predicts (or the limit).
+    pub expected: Real,
+    /// Allowed deviation (or the limit for one-sided checks).
+    pub tolerance: Real,
+    /// Unit of `measured`.
+    pub unit: String,
+    /// Whether it passed.
+    pub passed: bool,
+}
+
+/// A running study.
+pub struct Study {
+    name: String,
+    /// Parsed flags.
+    pub args: StudyArgs,
+    /// Output directory.
+    pub out_dir: PathBuf,
+    /// The recording (`<study>.rrd`), shared by all cases.
+    pub recorder: Recorder,
+    /// `steps.csv` and friends, shared by all cases.
+    pub tables: TableWriter,
+    checks: Vec<Check>,
+    unstable: bool,
+}
+
+/// Merges `overrides` into `defaults`, rejecting keys the defaults do not have.
+pub fn merge_config<C: StudyConfig>(defaults: C, overrides: Option<&str>) -> Result<C, String> {
+    let mut value = serde_json::to_value(&defaults).map_err(|e| e.to_string())?;
+    if let Some(text) = overrides {
+        let text = text.trim();
+        let body = if text.starts_with('{') {
+            text.to_string()
+        } else {
+            std::fs::read_to_string(text).map_err(|e| format!("cannot read config file {text}: {e}"))?
+        };
+        let parsed: serde_json::Value =
+            serde_json::from_str(&body).map_err(|e| format!("malformed config JSON: {e}"))?;
+        let serde_json::Value::Object(fields) = parsed else {
+            return Err("config must be a JSON object of fields to override".into());
+        };
+        let target = value.as_object_mut().expect("configs serialise to objects");
+        for (k, v) in fields {
+            if !target.contains_key(&k) {
+                let known: Vec<&String> = target.keys().collect();
+                return Err(format!("unknown config field `{k}`; known fields: {known:?}"));
+            }
+            target.insert(k, v);
+        }
+    }
+    let config: C = serde_json::from_value(value).map_err(|e| format!("invalid config: {e}"))?;
+    config.validate()?;
+    Ok(config)
+}
+
+impl Study {
+    /// Parses the flags, sets up threads and outputs, and returns the study with its configuration.
+    /// Exits with code 2 on bad arguments or configuration, and with 0 after `--print-config`.
+    pub fn start<C: StudyConfig>(name: &str) -> (Study, C) {
+        let args = StudyArgs::parse();
+        match Self::setup::<C>(name, args) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!("{name}: {e:#}");
+                std::process::exit(2);
+            }
+        }
+    }
+
+    fn setup<C: StudyConfig>(name: &str, args: StudyArgs) -> anyhow::Result<(Study, C)> {
+        let defaults = if args.quick { C::quick() } else { C::default() };
+        let config = merge_config(defaults, args.config.as_deref()).map_err(anyhow::Error::msg)?;
+        if args.print_config {
+            println!("{}", serde_json::to_string_pretty(&config)?);
+            std::process::exit(0);
+        }
+        if let Some(n) = args.threads {
+            anyhow::ensure!(n >= 1, "--threads must be at least 1");
+            rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up threads")?;
+        }
+        let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("target/studies").join(name));
+        std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+        std::fs::write(out_dir.join("config.json"), serde_json::to_string_pretty(&config)?)?;
+        let target = if args.no_rrd { RrdTarget::None } else { RrdTarget::File(out_dir.join(format!("{name}.rrd"))) };
+        let recorder = Recorder::new(name, &target)?;
+        let tables = TableWriter::create(&out_dir, None)?;
+        Ok((
+            Study { name: name.to_string(), args, out_dir, recorder, tables, checks: Vec::new(), unstable: false },
+            config,
+        ))
+    }
+
+    /// Whether `--quick` was given.
+    pub fn quick(&self) -> bool {
+        self.args.quick
+    }
+
+    /// Records a comparison.
+    #[allow(clippy::too_many_arguments)]
+    pub fn check(&mut self, case: &str, check: &str, measured: Real, expected: Real, tolerance: Real, unit: &str, passed: bool) {
+        self.checks.push(Check {
+            case: case.into(),
+            check: check.into(),
+            measured,
+            expected,
+            tolerance,
+            unit: unit.into(),
+            passed: passed && measured.is_finite(),
+        });
+    }
+
+    /// Two-sided check `|measured − expected| ≤ tolerance`.
+    pub fn check_close(&mut self, case: &str, check: &str, measured: Real, expected: Real, tolerance: Real, unit: &str) {
+        let ok = (measured - expected).abs() <= tolerance;
+        self.check(case, check, measured, expected, tolerance, unit, ok);
+    }
+
+    /// One-sided check `measured ≤ limit` (reported with expected 0 and tolerance = limit).
+    pub fn check_at_most(&mut self, case: &str, check: &str, measured: Real, limit: Real, unit: &str) {
+        self.check(case, check, measured, 0.0, limit, unit, measured <= limit);
+    }
+
+    /// Records that a case's simulation became unstable (a failed check; the study exits with code 3).
+    pub fn record_unstable(&mut self, case: &str, message: &str) {
+        eprintln!("{}: case {case}: {message}", self.name);
+        self.unstable = true;
+        self.check(case, "simulation stable", 0.0, 1.0, 0.0, "bool", false);
+    }
+
+    /// Checks recorded so far.
+    pub fn checks(&self) -> &[Check] {
+        &self.checks
+    }
+
+    /// Writes `report.csv`, prints the checks, closes the outputs and exits (0 iff every check passed).
+    pub fn finish(mut self) -> ! {
+        let code = match self.write_report() {
+            Ok(all_passed) => {
+                if self.unstable {
+                    3
+                } else if all_passed {
+                    0
+                } else {
+                    1
+                }
+            }
+            Err(e) => {
+                eprintln!("{}: writing outputs failed: {e:#}", self.name);
+                1
+            }
+        };
+        drop(self);
+        std::process::exit(code);
+    }
+
+    fn write_report(&mut self) -> anyhow::Result<bool> {
+        self.tables.close()?;
+        self.recorder.close()?;
+        let c = &self.checks;
+        let mut df = DataFrame::new_infer_height(vec![
+            Column::new("study".into(), vec![self.name.clone(); c.len()]),
+            Column::new("case".into(), c.iter().map(|x| x.case.clone()).collect::<Vec<_>>()),
+            Column::new("check".into(), c.iter().map(|x| x.check.clone()).collect::<Vec<_>>()),
+            Column::new("measured".into(), c.iter().map(|x| x.measured).collect::<Vec<_>>()),
+            Column::new("expected".into(), c.iter().map(|x| x.expected).collect::<Vec<_>>()),
+            Column::new("tolerance".into(), c.iter().map(|x| x.tolerance).collect::<Vec<_>>()),
+            Column::new("unit".into(), c.iter().map(|x| x.unit.clone()).collect::<Vec<_>>()),
+            Column::new("passed".into(), c.iter().map(|x| x.passed).collect::<Vec<_>>()),
+        ])?;
+        write_csv(&mut df, &self.out_dir.join("report.csv"))?;
+        println!("\n{} — {} checks, written to {}", self.name, c.len(), self.out_dir.display());
+        println!("{:<14} {:<46} {:>13} {:>13} {:>11} {:<8} {}", "case", "check", "measured", "expected", "tolerance", "unit", "result");
+        for x in c {
+            println!(
+                "{:<14} {:<46} {:>13.5e} {:>13.5e} {:>11.3e} {:<8} {}",
+                x.case,
+                x.check,
+                x.measured,
+                x.expected,
+                x.tolerance,
+                x.unit,
+                if x.passed { "pass" } else { "FAIL" }
+            );
+        }
+        let all = c.iter().all(|x| x.passed) && !c.is_empty();
+        println!("{}: {}", self.name, if all { "all checks passed" } else { "SOME CHECKS FAILED" });
+        Ok(all)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Serialize, Deserialize, Debug, PartialEq)]
+    #[serde(deny_unknown_fields)]
+    struct Cfg {
+        dim: usize,
+        particle_radius: f64,
+    }
+    impl Default for Cfg {
+        fn default() -> Self {
+            Cfg { dim: 2, particle_radius: 0.01 }
+        }
+    }
+    impl StudyConfig for Cfg {
+        fn quick() -> Self {
+            Cfg { dim: 2, particle_radius: 0.02 }
+        }
+        fn validate(&self) -> Result<(), String> {
+            (self.particle_radius > 0.0).then_some(()).ok_or("particle_radius must be > 0".into())
+        }
+    }
+
+    #[test]
+    fn config_overrides_merge_and_unknown_fields_are_rejected() {
+        assert_eq!(merge_config(Cfg::quick(), None).unwrap(), Cfg::quick());
+        let c = merge_config(Cfg::default(), Some(r#"{"dim": 3}"#)).unwrap();
+        assert_eq!(c, Cfg { dim: 3, particle_radius: 0.01 });
+        let e = merge_config(Cfg::default(), Some(r#"{"dimm": 3}"#)).unwrap_err();
+        assert!(e.contains("dimm"), "{e}");
+        let e = merge_config(Cfg::default(), Some(r#"{"dim": "three"}"#)).unwrap_err();
+        assert!(e.contains("invalid"), "{e}");
+        let e = merge_config(Cfg::default(), Some(r#"{"particle_radius": -1}"#)).unwrap_err();
+        assert!(e.contains("particle_radius"), "{e}");
+        assert!(merge_config(Cfg::default(), Some("{not json")).is_err());
+    }
+}

@@ -1,0 +1,281 @@
+//! `water_column_study`: the fluid core against two known answers.
+//!
+//! (a) **Hydrostatic column.** A column of water at rest in a tank: after `settle_time` the pressure must follow
+//!     `p = ρ g depth` (RMS error ≤ 3 % of `ρ g L`, leaving out `2H` at the top and bottom, where the kernel
+//!     support is cut by the free surface and the floor), the average density error must stay within the pressure
+//!     solver tolerance, and the water must stay at rest (largest speed ≤ 1e-3 √(g L)).
+//! (b) **Collapsing column** (Martin & Moyce 1952): a column of width `a = column_width` and height
+//!     `column_height` (2a in the experiment) released in a tank; the surge front `Z = z/a` against
+//!     `T = t √(2g/a)` must lie within 10 % of the measured data for `T ≤ 3.5`. The experiment's gate took time to
+//!     open, so a constant time shift `|ΔT| ≤ 0.2` is fitted and reported.
+
+use porous_sph::math::Real;
+use porous_sph::run::{run, Observer, RunError};
+use porous_sph::scene::{Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep};
+use porous_sph::solver::{Simulation, StepStats};
+use porous_sph::study::{Study, StudyConfig};
+use serde::{Deserialize, Serialize};
+
+const STUDY: &str = "water_column_study";
+
+/// Martin & Moyce (1952), column of aspect 2 (MODEL.md): `(T, Z)`.
+const MARTIN_MOYCE: [(Real, Real); 8] =
+    [(0.83, 1.22), (1.22, 1.47), (2.00, 2.29), (2.55, 3.00), (3.35, 4.13), (4.03, 4.94), (4.42, 5.88), (5.09, 6.98)];
+/// Data compared: `T ≤ 3.5`.
+const T_MAX: Real = 3.5;
+/// Largest time shift that may be fitted.
+const SHIFT_LIMIT: Real = 0.2;
+
+#[derive(Serialize, Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct Config {
+    /// Space dimension (2 or 3).
+    dim: usize,
+    /// Particle radius in metres.
+    particle_radius: Real,
+    /// Column width `a` (and depth in 3D) in metres.
+    column_width: Real,
+    /// Column height `L` in metres (2a for Martin & Moyce).
+    column_height: Real,
+    /// Tank length of the collapsing column, in metres.
+    tank_length: Real,
+    /// Simulated seconds the hydrostatic column runs before it is measured.
+    settle_time: Real,
+    /// Fluid viscosity in Pa·s.
+    viscosity: Real,
+    /// Pressure solver tolerance (average relative density error).
+    pressure_tolerance: Real,
+    /// CFL number of the adaptive time step.
+    cfl: Real,
+    /// Largest time step in seconds.
+    max_dt: Real,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            dim: 2,
+            particle_radius: 0.0025,
+            column_width: 0.25,
+            column_height: 0.5,
+            tank_length: 1.5,
+            settle_time: 2.0,
+            viscosity: 0.01,
+            pressure_tolerance: 5e-4,
+            cfl: 0.4,
+            max_dt: 2e-3,
+        }
+    }
+}
+
+impl StudyConfig for Config {
+    fn quick() -> Self {
+        Self { particle_radius: 0.005, settle_time: 1.0, ..Self::default() }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.dim != 2 && self.dim != 3 {
+            return Err(format!("config field `dim` must be 2 or 3 (got {})", self.dim));
+        }
+        for (name, v) in [
+            ("particle_radius", self.particle_radius),
+            ("column_width", self.column_width),
+            ("column_height", self.column_height),
+            ("tank_length", self.tank_length),
+            ("settle_time", self.settle_time),
+            ("pressure_tolerance", self.pressure_tolerance),
+            ("cfl", self.cfl),
+            ("max_dt", self.max_dt),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("config field `{name}` must be a finite number > 0 (got {v})"));
+            }
+        }
+        if self.tank_length < 2.0 * self.column_width {
+            return Err(format!(
+                "config field `tank_length` must be at least 2 × column_width = {} (got {})",
+                2.0 * self.column_width,
+                self.tank_length
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A tank `[0, length] × [0, width] × [0, height]` (2D: no middle axis) with a fluid block at the origin.
+fn scene(c: &Config, tank_length: Real, end_time: Real) -> Scene {
+    let d = c.dim;
+    let mut block_max = vec![c.column_width; d];
+    block_max[d - 1] = c.column_height;
+    let mut tank_max = block_max.clone();
+    tank_max[0] = tank_length;
+    tank_max[d - 1] = 1.5 * c.column_height;
+    Scene {
+        dim: d,
+        particle_radius: c.particle_radius,
+        gravity: None,
+        end_time,
+        time_step: TimeStep::Cfl { number: c.cfl, min_dt: 1e-6, max_dt: c.max_dt },
+        fluid: FluidMaterial { rest_density: 1000.0, viscosity: c.viscosity },
+        pressure_solver: PressureSolverSettings { tolerance: c.pressure_tolerance, ..Default::default() },
+        velocity_solver: Default::default(),
+        fluid_blocks: vec![FluidBlock { min: vec![0.0; d], max: block_max, velocity: None }],
+        boundaries: vec![Boundary::Tank(TankShape { min: vec![0.0; d], max: tank_max, open_top: true })],
+        stability: Default::default(),
+        output: Default::default(),
+    }
+}
+
+/// Records the surge front (largest `x + r` of the fluid) and the solver statistics of every step.
+#[derive(Default)]
+struct Probe {
+    front: Vec<(Real, Real)>,
+    max_speed: Vec<(Real, Real)>,
+    density_error: Vec<Real>,
+}
+
+impl<const D: usize> Observer<D> for Probe {
+    fn observe(&mut self, sim: &Simulation<D>, s: &StepStats) -> anyhow::Result<()> {
+        let r = sim.settings().particle_radius;
+        let front = sim.fluid().position.iter().map(|x| x[0]).fold(Real::NEG_INFINITY, Real::max) + r;
+        self.front.push((s.time, front));
+        self.max_speed.push((s.time, s.max_speed));
+        self.density_error.push(s.pressure.density_error_avg);
+        Ok(())
+    }
+}
+
+fn simulate<const D: usize>(study: &mut Study, case: &str, scene: &Scene, probe: &mut Probe) -> Option<Simulation<D>> {
+    let mut sim = match Simulation::<D>::from_scene(scene) {
+        Ok(s) => s,
+        Err(e) => {
+            study.record_unstable(case, &format!("scene error: {e}"));
+            return None;
+        }
+    };
+    println!("{STUDY}: case {case}: {} fluid particles, {} boundary particles", sim.fluid().len(), sim.boundary().len());
+    study.recorder.set_case(case, 1.0 / 30.0);
+    study.tables.set_case(case);
+    let started = std::time::Instant::now();
+    let result = {
+        let Study { recorder, tables, .. } = study;
+        run(&mut sim, scene.end_time, &mut [probe, tables, recorder], None)
+    };
+    println!("{STUDY}: case {case}: {} steps in {:.1} s wall", sim.step_count(), started.elapsed().as_secs_f64());
+    match result {
+        Ok(_) => Some(sim),
+        Err(RunError::Unstable(e)) => {
+            study.record_unstable(case, &e.to_string());
+            None
+        }
+        Err(e) => {
+            study.record_unstable(case, &format!("output failed: {e}"));
+            None
+        }
+    }
+}
+
+fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
+    let case = "hydrostatic";
+    let scene = scene(c, c.column_width, c.settle_time);
+    let mut probe = Probe::default();
+    let Some(sim) = simulate::<D>(study, case, &scene, &mut probe) else { return };
+    let f = sim.fluid();
+    let rho0 = sim.settings().rest_density;
+    let g = sim.settings().gravity.norm();
+    let r = c.particle_radius;
+    let h = sim.kernel().support();
+    let l = c.column_height;
+    let surface = f.position.iter().map(|x| x[D - 1]).fold(Real::NEG_INFINITY, Real::max) + r;
+    let mut sq = 0.0;
+    let mut n = 0usize;
+    let mut profile = Vec::new();
+    for (x, p) in f.position.iter().zip(&f.pressure) {
+        let depth = surface - x[D - 1];
+        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+            continue;
+        }
+        let err = (p - rho0 * g * depth) / (rho0 * g * l);
+        sq += err * err;
+        n += 1;
+        profile.push([depth / l, p / (rho0 * g * l)]);
+    }
+    let rms = if n > 0 { (sq / n as Real).sqrt() } else { Real::NAN };
+    study.check_at_most(case, "pressure RMS error / (rho g L)", rms, 0.03, "1");
+    // The solver's average density error over the last quarter of the run.
+    let tail = probe.density_error.len() * 3 / 4;
+    let err = probe.density_error[tail..].iter().copied().fold(0.0, Real::max);
+    study.check_at_most(case, "average density error (max over last 25%)", err, c.pressure_tolerance, "1");
+    let final_speed = probe.max_speed.last().map_or(Real::NAN, |s| s.1);
+    study.check_at_most(case, "max speed at rest / sqrt(g L)", final_speed / (g * l).sqrt(), 1e-3, "1");
+    let surface_drop = l - surface;
+    study.check_at_most(case, "free-surface drop / particle spacing", surface_drop.abs() / (2.0 * r), 0.5, "1");
+
+    // Overlay: expected and measured pressure against depth.
+    profile.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    // Dimensionless: depth / L against p / (ρ g L); the expected line is the diagonal.
+    let expected = [[0.0, 0.0], [1.0, 1.0]];
+    let t = sim.time();
+    let _ = study.recorder.log_line("analysis/pressure_expected", t, &expected, [40, 40, 40]);
+    let _ = study.recorder.log_line("analysis/pressure_measured", t, &profile, [200, 60, 30]);
+}
+
+/// Surge front `Z(T)` interpolated from the probe samples.
+fn front_at(samples: &[(Real, Real)], t: Real) -> Real {
+    match samples.iter().position(|s| s.0 >= t) {
+        Some(0) => samples[0].1,
+        Some(k) => {
+            let (a, b) = (samples[k - 1], samples[k]);
+            a.1 + (b.1 - a.1) * (t - a.0) / (b.0 - a.0)
+        }
+        None => Real::NAN,
+    }
+}
+
+fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
+    let case = "dam_break";
+    let a = c.column_width;
+    let g = 9.81;
+    let time_unit = (a / (2.0 * g)).sqrt();
+    let end = (T_MAX + SHIFT_LIMIT + 0.05) * time_unit;
+    let scene = scene(c, c.tank_length, end);
+    let mut probe = Probe::default();
+    if simulate::<D>(study, case, &scene, &mut probe).is_none() {
+        return;
+    }
+    let z = |tt: Real, shift: Real| front_at(&probe.front, (tt + shift).max(0.0) * time_unit) / a;
+    let data: Vec<_> = MARTIN_MOYCE.iter().filter(|d| d.0 <= T_MAX).collect();
+    let max_rel = |shift: Real| data.iter().map(|&&(tt, zz)| ((z(tt, shift) - zz) / zz).abs()).fold(0.0, Real::max);
+    // Fit the shift on a grid of 0.005 within ±0.2.
+    let steps = (SHIFT_LIMIT / 0.005).round() as i32;
+    let (shift, err) = (-steps..=steps)
+        .map(|k| k as Real * 0.005)
+        .map(|s| (s, max_rel(s)))
+        .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.abs().total_cmp(&y.0.abs())))
+        .unwrap();
+    println!("{STUDY}: dam break: fitted time shift {shift:+.3}, max relative front error {err:.3}");
+    for &&(tt, zz) in &data {
+        println!("  T = {tt:.2}: Z measured {:.3}, Martin & Moyce {zz:.2}", z(tt, shift));
+    }
+    study.check_at_most(case, "surge front max relative error (T<=3.5)", err, 0.10, "1");
+    study.check_at_most(case, "fitted time shift |dT|", shift.abs(), SHIFT_LIMIT, "1");
+    println!("{STUDY}: dam break: max relative front error without a shift {:.3}", max_rel(0.0));
+
+    let measured: Vec<[Real; 2]> = probe.front.iter().map(|&(t, x)| [t / time_unit - shift, x / a]).collect();
+    let expected: Vec<[Real; 2]> = MARTIN_MOYCE.iter().map(|&(t, z)| [t, z]).collect();
+    let t = end;
+    let _ = study.recorder.log_line("analysis/front_martin_moyce", t, &expected, [40, 40, 40]);
+    let _ = study.recorder.log_line("analysis/front_measured", t, &measured, [30, 90, 200]);
+}
+
+fn main() {
+    let (mut study, config) = Study::start::<Config>(STUDY);
+    if config.dim == 2 {
+        hydrostatic::<2>(&mut study, &config);
+        dam_break::<2>(&mut study, &config);
+    } else {
+        hydrostatic::<3>(&mut study, &config);
+        dam_break::<3>(&mut study, &config);
+    }
+    study.finish();
+}

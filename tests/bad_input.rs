@@ -1,0 +1,135 @@
+//! Malformed scenes give exit code 2 and a message naming the problem, never a panic.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+const GOOD: &str = r#"{
+  "dim": 2, "particle_radius": 0.02, "end_time": 0.01,
+  "fluid_blocks": [{"min": [0.0, 0.0], "max": [0.2, 0.2]}],
+  "boundaries": [{"tank": {"min": [0.0, 0.0], "max": [0.4, 0.4], "open_top": true}}]
+}"#;
+
+fn scene_file(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("porous_sph_bad_input_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(format!("{name}.json"));
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Replaces `from` in the good scene (which must contain it) by `to`.
+fn variant(from: &str, to: &str) -> String {
+    assert!(GOOD.contains(from), "test setup: {from} not in the scene");
+    GOOD.replacen(from, to, 1)
+}
+
+fn porous(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_porous")).args(args).output().expect("run porous");
+    let text = String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    (out.status.code().unwrap_or(-1), text)
+}
+
+fn expect_rejected(name: &str, text: &str, needle: &str) {
+    let path = scene_file(name, text);
+    let p = path.to_str().unwrap();
+    let out_dir = path.with_extension("out");
+    for args in [vec!["check", p], vec!["run", p, "--no-rrd", "--out", out_dir.to_str().unwrap()]] {
+        let (code, msg) = porous(&args);
+        assert!(!msg.contains("panicked"), "{name}: panic: {msg}");
+        assert_eq!(code, 2, "{name} ({:?}): exit code {code}, output: {msg}", args[0]);
+        assert!(msg.contains(needle), "{name}: message should name `{needle}`: {msg}");
+    }
+}
+
+#[test]
+fn the_good_scene_is_accepted() {
+    let path = scene_file("good", GOOD);
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(msg.contains("fluid particles"), "{msg}");
+}
+
+#[test]
+fn malformed_scenes_are_rejected_with_exit_code_2() {
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("not_json", "{ dim: 2, ".to_string(), "malformed"),
+        ("empty_file", String::new(), "malformed"),
+        ("unknown_field", variant("\"end_time\"", "\"partcle_radius\": 0.1, \"end_time\""), "partcle_radius"),
+        ("unknown_nested_field", variant("\"open_top\"", "\"opentop\": 1, \"open_top\""), "opentop"),
+        ("missing_end_time", variant("\"end_time\": 0.01,", ""), "end_time"),
+        ("wrong_type", variant("\"dim\": 2", "\"dim\": \"two\""), "malformed"),
+        ("dim_4", variant("\"dim\": 2", "\"dim\": 4"), "`dim`"),
+        ("negative_radius", variant("0.02", "-0.02"), "particle_radius"),
+        ("zero_radius", variant("0.02", "0"), "particle_radius"),
+        ("zero_time_step", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"time_step\": {\"fixed\": 0.0},"), "time_step.fixed"),
+        (
+            "cfl_above_one",
+            variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"time_step\": {\"cfl\": {\"number\": 2, \"min_dt\": 1e-5, \"max_dt\": 1e-3}},"),
+            "time_step.cfl.number",
+        ),
+        ("negative_end_time", variant("\"end_time\": 0.01", "\"end_time\": -1"), "end_time"),
+        ("zero_rest_density", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"fluid\": {\"rest_density\": 0},"), "fluid.rest_density"),
+        (
+            "min_above_max_iterations",
+            variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"pressure_solver\": {\"min_iterations\": 50, \"max_iterations\": 10},"),
+            "pressure_solver.min_iterations",
+        ),
+        ("gravity_wrong_length", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"gravity\": [0, 0, -9.81],"), "gravity"),
+        ("fluid_outside_tank", variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.6]"), "fluid_blocks[0]"),
+        ("inverted_block", variant("\"max\": [0.2, 0.2]", "\"max\": [-0.2, 0.2]"), "fluid_blocks[0].max"),
+        ("empty_scene", variant("[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}]", "[]"), "fluid_blocks"),
+        ("block_wrong_dimension", variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.2, 0.2]"), "fluid_blocks[0].max"),
+        ("too_many_particles", variant("0.02", "0.00001"), "particle_radius"),
+        (
+            "fluid_inside_obstacle",
+            variant("\"open_top\": true}}", "\"open_top\": true}}, {\"box\": {\"min\": [0.1, 0.0], \"max\": [0.3, 0.1]}}"),
+            "boundaries[1].box",
+        ),
+    ];
+    assert!(cases.len() >= 10);
+    for (name, text, needle) in &cases {
+        expect_rejected(name, text, needle);
+    }
+}
+
+#[test]
+fn missing_file_is_bad_input() {
+    let (code, msg) = porous(&["check", "/nonexistent/scene.json"]);
+    assert_eq!(code, 2, "{msg}");
+    assert!(msg.contains("cannot read"), "{msg}");
+}
+
+#[test]
+fn bad_cli_values_are_bad_input() {
+    let path = scene_file("good_cli", GOOD);
+    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--no-rrd", "--until", "-1"]);
+    assert_eq!(code, 2, "{msg}");
+    assert!(msg.contains("--until"), "{msg}");
+    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--threads", "zero"]);
+    assert_eq!(code, 2, "{msg}");
+}
+
+#[test]
+fn an_unstable_run_exits_with_code_3_and_keeps_its_outputs() {
+    // A runaway limit far below the speeds of a collapsing column: the guard must stop the run.
+    let text = r#"{
+      "dim": 2, "particle_radius": 0.02, "end_time": 1.0,
+      "fluid_blocks": [{"min": [0.0, 0.0], "max": [0.2, 0.4]}],
+      "boundaries": [{"tank": {"min": [0.0, 0.0], "max": [0.8, 0.5], "open_top": true}}],
+      "stability": {"runaway_speed": 0.5},
+      "output": {"frame_interval": 0.01, "snapshot_interval": 0.01}
+    }"#;
+    let path = scene_file("runaway", text);
+    let out = path.with_extension("out");
+    let _ = std::fs::remove_dir_all(&out);
+    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 3, "{msg}");
+    assert!(msg.contains("unstable") && msg.contains("runaway"), "{msg}");
+    let steps = std::fs::read_to_string(out.join("steps.csv")).expect("steps.csv is flushed");
+    // Free fall reaches 0.5 m/s after about 0.05 s: dozens of 1 ms steps must be on disk.
+    assert!(steps.lines().count() > 20, "steps.csv has {} lines", steps.lines().count());
+    for f in ["steps.parquet", "residuals.parquet", "particles.parquet", "runaway.rrd"] {
+        let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+        assert!(len > 0, "{f} missing or empty after an unstable run");
+    }
+}

@@ -1,0 +1,112 @@
+//! Conservation, rest, determinism and wall tightness of the fluid core.
+
+use porous_sph::math::Real;
+use porous_sph::scene::Scene;
+use porous_sph::solver::Simulation;
+
+fn dam_break_2d(r: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 2, "particle_radius": {r}, "end_time": 1.0,
+        "time_step": {{"cfl": {{"number": 0.4, "min_dt": 1e-6, "max_dt": 0.002}}}},
+        "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.2, 0.4]}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.6, 0.5], "open_top": true}}}}]
+    }}"#
+    ))
+    .unwrap()
+}
+
+#[test]
+fn mass_and_particles_are_conserved_exactly() {
+    let scene = dam_break_2d(0.01);
+    let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
+    let total = |s: &Simulation<2>| s.fluid().mass.iter().sum::<Real>();
+    let m0 = total(&sim);
+    let n0 = sim.fluid().len();
+    for _ in 0..200 {
+        sim.step().unwrap();
+    }
+    assert_eq!(sim.fluid().len(), n0);
+    let mut ids = sim.fluid().id.clone();
+    ids.sort();
+    assert_eq!(ids, (0..n0 as u32).collect::<Vec<_>>(), "ids must survive re-sorting");
+    // Masses are never changed, only permuted: the sum in id order is bit-identical.
+    let mut by_id = vec![0.0; n0];
+    for (k, &id) in sim.fluid().id.iter().enumerate() {
+        by_id[id as usize] = sim.fluid().mass[k];
+    }
+    assert_eq!(by_id.iter().sum::<Real>().to_bits(), m0.to_bits());
+}
+
+#[test]
+fn fluid_never_leaks_through_the_tank_walls() {
+    let scene = dam_break_2d(0.01);
+    let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
+    // The surge hits the far wall at about t = 0.25 s; run past the splash.
+    while sim.time() < 0.8 {
+        sim.step().unwrap();
+        for x in &sim.fluid().position {
+            assert!(x[0] > 0.0 && x[0] < 0.6 && x[1] > 0.0, "particle at {x:?} left the tank at t = {}", sim.time());
+        }
+    }
+}
+
+fn rest_scene<const D: usize>(r: Real, size: Real) -> Scene {
+    let v = |x: Real| vec![x; D];
+    let mut tank_max = v(size);
+    tank_max[D - 1] = 1.5 * size;
+    let text = serde_json::json!({
+        "dim": D, "particle_radius": r, "end_time": 1.0, "time_step": {"fixed": 0.001},
+        "fluid_blocks": [{"min": v(0.0), "max": v(size)}],
+        "boundaries": [{"tank": {"min": v(0.0), "max": tank_max, "open_top": true}}]
+    });
+    Scene::from_json(&text.to_string()).unwrap()
+}
+
+fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
+    let mut sim = Simulation::<D>::from_scene(&rest_scene::<D>(r, size)).unwrap();
+    let mut last = None;
+    while sim.time() < time {
+        last = Some(sim.step().unwrap());
+    }
+    let s = last.unwrap();
+    let limit = 1e-3 * (9.81 * size).sqrt();
+    assert!(s.max_speed < limit, "{D}D water at rest moves at {} m/s (limit {limit})", s.max_speed);
+    assert!(s.pressure.converged && s.pressure.density_error_avg <= sim.settings().pressure.tolerance);
+}
+
+#[test]
+fn a_box_of_water_at_rest_stays_at_rest_2d() {
+    stays_at_rest::<2>(0.01, 0.3, 1.0);
+}
+
+#[test]
+fn a_box_of_water_at_rest_stays_at_rest_3d() {
+    stays_at_rest::<3>(0.02, 0.24, 0.5);
+}
+
+fn final_state(threads: usize) -> Vec<u64> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::<2>::from_scene(&dam_break_2d(0.01)).unwrap();
+        for _ in 0..60 {
+            sim.step().unwrap();
+        }
+        let f = sim.fluid();
+        f.id.iter()
+            .map(|&i| i as u64)
+            .chain(f.position.iter().flat_map(|x| x.iter().map(|c| c.to_bits())))
+            .chain(f.velocity.iter().flat_map(|x| x.iter().map(|c| c.to_bits())))
+            .chain(f.pressure.iter().map(|p| p.to_bits()))
+            .collect()
+    })
+}
+
+#[test]
+fn results_are_identical_run_to_run_and_across_thread_counts() {
+    let a = final_state(2);
+    let b = final_state(2);
+    assert!(a == b, "two runs with 2 threads differ");
+    let c = final_state(1);
+    assert!(a == c, "1 and 2 threads differ");
+}

@@ -35,8 +35,12 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group(format!("fluid_block_3d_{n}"));
     g.sample_size(10);
     g.throughput(Throughput::Elements(n));
-    g.bench_function("neighbor_search", |b| b.iter(|| black_box(&mut sim).update_neighbors()));
-    g.bench_function("density", |b| b.iter(|| black_box(&mut sim).update_densities()));
+    g.bench_function("neighbor_search", |b| {
+        b.iter(|| black_box(&mut sim).update_neighbors())
+    });
+    g.bench_function("density", |b| {
+        b.iter(|| black_box(&mut sim).update_densities())
+    });
     g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
 
     // Solver iterations: exactly 1 and exactly 10 iterations (tolerances out of reach).

@@ -21,13 +21,21 @@ pub struct CubicSpline<const D: usize> {
 impl<const D: usize> CubicSpline<D> {
     /// Kernel with support radius `support` (= 4 × particle radius).
     pub fn new(support: Real) -> Self {
-        assert!(D == 2 || D == 3, "the cubic spline is normalised for 2D and 3D only");
+        assert!(
+            D == 2 || D == 3,
+            "the cubic spline is normalised for 2D and 3D only"
+        );
         assert!(support > 0.0 && support.is_finite());
         let sigma = match D {
             2 => 40.0 / (7.0 * PI * support * support),
             _ => 8.0 / (PI * support * support * support),
         };
-        Self { support, inv_support: 1.0 / support, sigma, grad_scale: 6.0 * sigma / support }
+        Self {
+            support,
+            inv_support: 1.0 / support,
+            sigma,
+            grad_scale: 6.0 * sigma / support,
+        }
     }
 
     /// Kernel for particles of radius `r` (support `4 r`).
@@ -73,7 +81,11 @@ impl<const D: usize> CubicSpline<D> {
         if r <= 1e-9 * self.support || q >= 1.0 {
             return Vector::<D>::zeros();
         }
-        let dw_dq = if q <= 0.5 { q * (3.0 * q - 2.0) } else { -(1.0 - q) * (1.0 - q) };
+        let dw_dq = if q <= 0.5 {
+            q * (3.0 * q - 2.0)
+        } else {
+            -(1.0 - q) * (1.0 - q)
+        };
         x * (self.grad_scale * dw_dq / r)
     }
 }
@@ -84,7 +96,12 @@ mod tests {
     use crate::math::Vector;
 
     /// Sum of `f` over a regular lattice of spacing `s` covering the support, centred at `offset`.
-    fn lattice_sum<const D: usize>(s: Real, h: Real, offset: Vector<D>, f: impl Fn(&Vector<D>) -> Real) -> Real {
+    fn lattice_sum<const D: usize>(
+        s: Real,
+        h: Real,
+        offset: Vector<D>,
+        f: impl Fn(&Vector<D>) -> Real,
+    ) -> Real {
         let n = (h / s).ceil() as i64 + 1;
         let mut sum = 0.0;
         let mut idx = [-n; 3];
@@ -114,12 +131,14 @@ mod tests {
         let k = CubicSpline::<D>::for_particle_radius(r);
         // Integral by a fine midpoint rule (lattice spacing H/80): must be 1 to quadrature accuracy.
         let fine = k.support() / 80.0;
-        let integral = lattice_sum::<D>(fine, k.support(), Vector::<D>::repeat(0.5 * fine), |x| k.w(x))
-            * fine.powi(D as i32);
+        let integral = lattice_sum::<D>(fine, k.support(), Vector::<D>::repeat(0.5 * fine), |x| {
+            k.w(x)
+        }) * fine.powi(D as i32);
         assert!((integral - 1.0).abs() < 1e-3, "integral {integral}");
         // Lattice sum at the particle spacing 2r, the discrete partition of unity the solver relies on at rest.
         let s = 2.0 * r;
-        let sum = lattice_sum::<D>(s, k.support(), Vector::<D>::zeros(), |x| k.w(x)) * s.powi(D as i32);
+        let sum =
+            lattice_sum::<D>(s, k.support(), Vector::<D>::zeros(), |x| k.w(x)) * s.powi(D as i32);
         assert!((sum - 1.0).abs() < 0.03, "lattice sum {sum} in {D}D");
     }
 
@@ -133,7 +152,9 @@ mod tests {
         let k = CubicSpline::<D>::new(1.0);
         let mut seed = 12345u64;
         let mut rand = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as Real / (1u64 << 53) as Real * 2.0 - 1.0
         };
         for _ in 0..200 {
@@ -146,7 +167,10 @@ mod tests {
                 let mut e = Vector::<D>::zeros();
                 e[d] = eps;
                 let fd = (k.w(&(x + e)) - k.w(&(x - e))) / (2.0 * eps);
-                assert!((fd - k.grad_w(&x)[d]).abs() < 1e-6, "gradient component {d} at {x:?}");
+                assert!(
+                    (fd - k.grad_w(&x)[d]).abs() < 1e-6,
+                    "gradient component {d} at {x:?}"
+                );
             }
         }
         // W and ∇W vanish on and beyond the support.

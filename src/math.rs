@@ -33,10 +33,16 @@ pub fn sum_deterministic(n: usize, f: impl Fn(usize) -> Real + Sync + Send) -> R
 
 /// Deterministic parallel maximum of `f(i)` for `i in 0..n` (0 for an empty range; NaN propagates).
 pub fn max_deterministic(n: usize, f: impl Fn(usize) -> Real + Sync + Send) -> Real {
-    (0..n)
-        .into_par_iter()
-        .map(f)
-        .reduce(|| 0.0, |a, b| if a.is_nan() || b.is_nan() { Real::NAN } else { a.max(b) })
+    (0..n).into_par_iter().map(f).reduce(
+        || 0.0,
+        |a, b| {
+            if a.is_nan() || b.is_nan() {
+                Real::NAN
+            } else {
+                a.max(b)
+            }
+        },
+    )
 }
 
 /// The unit vector along the last axis: "up" (y in 2D, z in 3D). Gravity points along its negative.
@@ -60,7 +66,10 @@ mod tests {
         let n = 3 * REDUCTION_CHUNK + 17;
         let f = |i: usize| ((i as Real) * 0.37).sin() * 1e-3 + 1.0;
         let a = sum_deterministic(n, f);
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
         let b = pool.install(|| sum_deterministic(n, f));
         assert_eq!(a.to_bits(), b.to_bits());
         let seq: Real = (0..n).map(f).sum();

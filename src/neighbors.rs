@@ -43,7 +43,14 @@ pub struct Grid<const D: usize> {
 
 impl<const D: usize> Default for Grid<D> {
     fn default() -> Self {
-        Self { cell_size: 1.0, origin: [0.0; D], max_cell: [0; D], keys: Vec::new(), starts: Vec::new(), order: Vec::new() }
+        Self {
+            cell_size: 1.0,
+            origin: [0.0; D],
+            max_cell: [0; D],
+            keys: Vec::new(),
+            starts: Vec::new(),
+            order: Vec::new(),
+        }
     }
 }
 
@@ -54,36 +61,50 @@ impl<const D: usize> Grid<D> {
         let mut origin = [0.0; D];
         let mut max_cell = [0i64; D];
         if !points.is_empty() {
-            let (lo, hi) = points.par_iter().fold(
-                || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
-                |(mut lo, mut hi), p| {
-                    for d in 0..D {
-                        lo[d] = lo[d].min(p[d]);
-                        hi[d] = hi[d].max(p[d]);
-                    }
-                    (lo, hi)
-                },
-            )
-            .reduce(
-                || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
-                |(mut a, mut b), (c, e)| {
-                    for d in 0..D {
-                        a[d] = a[d].min(c[d]);
-                        b[d] = b[d].max(e[d]);
-                    }
-                    (a, b)
-                },
-            );
+            let (lo, hi) = points
+                .par_iter()
+                .fold(
+                    || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
+                    |(mut lo, mut hi), p| {
+                        for d in 0..D {
+                            lo[d] = lo[d].min(p[d]);
+                            hi[d] = hi[d].max(p[d]);
+                        }
+                        (lo, hi)
+                    },
+                )
+                .reduce(
+                    || ([Real::INFINITY; D], [Real::NEG_INFINITY; D]),
+                    |(mut a, mut b), (c, e)| {
+                        for d in 0..D {
+                            a[d] = a[d].min(c[d]);
+                            b[d] = b[d].max(e[d]);
+                        }
+                        (a, b)
+                    },
+                );
             let limit = (1i64 << bits_per_axis(D)) - 1;
             for d in 0..D {
                 origin[d] = if lo[d].is_finite() { lo[d] } else { 0.0 };
-                let extent = if hi[d].is_finite() { ((hi[d] - origin[d]) / cell_size).floor() } else { 0.0 };
+                let extent = if hi[d].is_finite() {
+                    ((hi[d] - origin[d]) / cell_size).floor()
+                } else {
+                    0.0
+                };
                 max_cell[d] = (extent as i64).clamp(0, limit);
             }
         }
-        let mut grid = Self { cell_size, origin, max_cell, ..Default::default() };
-        let mut pairs: Vec<(u64, u32)> =
-            points.par_iter().enumerate().map(|(i, p)| (grid.key(&grid.clamped_cell(p)), i as u32)).collect();
+        let mut grid = Self {
+            cell_size,
+            origin,
+            max_cell,
+            ..Default::default()
+        };
+        let mut pairs: Vec<(u64, u32)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| (grid.key(&grid.clamped_cell(p)), i as u32))
+            .collect();
         pairs.par_sort_unstable();
         grid.order = pairs.iter().map(|&(_, i)| i).collect();
         for (pos, &(k, _)) in pairs.iter().enumerate() {
@@ -121,8 +142,8 @@ impl<const D: usize> Grid<D> {
     #[inline]
     fn clamped_cell(&self, p: &Vector<D>) -> [i64; D] {
         let mut c = self.cell(p);
-        for d in 0..D {
-            c[d] = c[d].clamp(0, self.max_cell[d]);
+        for (c, max) in c.iter_mut().zip(&self.max_cell) {
+            *c = (*c).clamp(0, *max);
         }
         c
     }
@@ -204,7 +225,13 @@ impl<const D: usize> NeighborList<D> {
     /// Finds, for every `queries[i]`, the points `data[j]` of `grid` with `|queries[i] − data[j]| < radius`.
     /// With `same_set`, `queries` and `data` are the same phase and `j = i` is left out (the self term is added
     /// explicitly where a sum includes it).
-    pub fn build(queries: &[Vector<D>], data: &[Vector<D>], grid: &Grid<D>, radius: Real, same_set: bool) -> Self {
+    pub fn build(
+        queries: &[Vector<D>],
+        data: &[Vector<D>],
+        grid: &Grid<D>,
+        radius: Real,
+        same_set: bool,
+    ) -> Self {
         let r2 = radius * radius;
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = queries
             .par_chunks(QUERY_CHUNK)
@@ -236,11 +263,21 @@ impl<const D: usize> NeighborList<D> {
             }
             indices.extend_from_slice(&idx);
         }
-        Self { offsets, indices, w: Vec::new(), grad_w: Vec::new() }
+        Self {
+            offsets,
+            indices,
+            w: Vec::new(),
+            grad_w: Vec::new(),
+        }
     }
 
     /// Evaluates and caches `W` and `∇W` for every stored pair.
-    pub fn cache_kernel(&mut self, queries: &[Vector<D>], data: &[Vector<D>], kernel: &CubicSpline<D>) {
+    pub fn cache_kernel(
+        &mut self,
+        queries: &[Vector<D>],
+        data: &[Vector<D>],
+        kernel: &CubicSpline<D>,
+    ) {
         let n = self.indices.len();
         self.w.resize(n, 0.0);
         self.grad_w.resize(n, Vector::<D>::zeros());
@@ -330,12 +367,19 @@ impl<const D: usize> NeighborList<D> {
 mod tests {
     use super::*;
 
-    fn brute_force<const D: usize>(q: &[Vector<D>], data: &[Vector<D>], r: Real, same: bool) -> Vec<Vec<u32>> {
+    fn brute_force<const D: usize>(
+        q: &[Vector<D>],
+        data: &[Vector<D>],
+        r: Real,
+        same: bool,
+    ) -> Vec<Vec<u32>> {
         q.iter()
             .enumerate()
             .map(|(i, p)| {
                 let mut v: Vec<u32> = (0..data.len() as u32)
-                    .filter(|&j| !(same && j as usize == i) && (p - data[j as usize]).norm_squared() < r * r)
+                    .filter(|&j| {
+                        !(same && j as usize == i) && (p - data[j as usize]).norm_squared() < r * r
+                    })
                     .collect();
                 v.sort();
                 v
@@ -359,7 +403,9 @@ mod tests {
         (0..n)
             .map(|_| {
                 Vector::<D>::from_fn(|_, _| {
-                    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    *seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     ((*seed >> 11) as Real / (1u64 << 53) as Real - 0.3) * scale
                 })
             })

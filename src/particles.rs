@@ -28,7 +28,7 @@ impl Phase {
     }
 }
 
-/// Fluid particles. Volumes are `(2r)^D` and masses `ρ_f⁰ (2r)^D` (DESIGN.md, "Kernel").
+/// Fluid particles. Volumes are `V_f = 1/Σ_lattice W ≈ (2r)^D` and masses `ρ_f⁰ V_f` (see `scene::lattice_volume`).
 #[derive(Clone, Debug, Default)]
 pub struct FluidParticles<const D: usize> {
     /// Stable particle ids.
@@ -59,7 +59,15 @@ impl<const D: usize> FluidParticles<D> {
     }
 
     /// Appends one particle at rest with the given initial pressure (a warm start for the first solve).
-    pub fn push(&mut self, id: u32, x: Vector<D>, v: Vector<D>, mass: Real, rest_density: Real, pressure: Real) {
+    pub fn push(
+        &mut self,
+        id: u32,
+        x: Vector<D>,
+        v: Vector<D>,
+        mass: Real,
+        rest_density: Real,
+        pressure: Real,
+    ) {
         self.id.push(id);
         self.position.push(x);
         self.velocity.push(v);

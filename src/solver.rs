@@ -16,7 +16,9 @@ use crate::math::{max_deterministic, sum_deterministic, vector_from_slice, Real,
 use crate::model::{density, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles};
-use crate::scene::{self, PressureSolverSettings, Scene, SceneError, TimeStep, VelocitySolverSettings};
+use crate::scene::{
+    self, PressureSolverSettings, Scene, SceneError, TimeStep, VelocitySolverSettings,
+};
 use std::time::Instant;
 
 /// Steps between re-sorting the fluid particles by grid cell for memory locality.
@@ -124,39 +126,77 @@ impl<const D: usize> Simulation<D> {
     pub fn from_scene(scene: &Scene) -> Result<Self, SceneError> {
         scene.validate()?;
         if scene.dim != D {
-            return Err(SceneError::invalid("dim", format!("is {}, but a {D}D simulation was requested", scene.dim)));
+            return Err(SceneError::invalid(
+                "dim",
+                format!("is {}, but a {D}D simulation was requested", scene.dim),
+            ));
         }
         let r = scene.particle_radius;
         let kernel = CubicSpline::<D>::for_particle_radius(r);
         let gravity = vector_from_slice::<D>(&scene.gravity_components()).expect("validated");
         let rest_density = scene.fluid.rest_density;
 
-        let boundary_position = scene::sample_boundaries::<D>(scene);
+        let boundary_position =
+            scene::sample_boundaries::<D>(scene, scene::wall_offset(&kernel, r));
         let boundary_volume = density::boundary_volumes(&boundary_position, &kernel);
-        let boundary = BoundaryParticles { position: boundary_position, volume: boundary_volume };
+        let boundary = BoundaryParticles {
+            position: boundary_position,
+            volume: boundary_volume,
+        };
 
         let sample = scene::sample_fluid::<D>(scene);
         if sample.position.is_empty() {
-            return Err(SceneError::invalid("fluid_blocks", "the blocks hold no fluid particle"));
+            return Err(SceneError::invalid(
+                "fluid_blocks",
+                "the blocks hold no fluid particle",
+            ));
         }
         // Initial pressures: hydrostatic below the top of each particle's column of fluid (a warm start only).
-        let top = sample.position.iter().map(|x| x[D - 1]).fold(Real::NEG_INFINITY, Real::max) + r;
+        let top = sample
+            .position
+            .iter()
+            .map(|x| x[D - 1])
+            .fold(Real::NEG_INFINITY, Real::max)
+            + r;
         let g = gravity.norm();
-        let mass = rest_density * (2.0 * r).powi(D as i32);
+        // Fluid volume 1/Σ_lattice W, so that the sampled blocks start at rest density (scene::sampling docs).
+        let mass = rest_density * scene::lattice_volume(&kernel, r);
         let mut fluid = FluidParticles::default();
         for (k, (x, v)) in sample.position.iter().zip(&sample.velocity).enumerate() {
-            let depth = if gravity[D - 1] < 0.0 { (top - x[D - 1]).max(0.0) } else { 0.0 };
-            fluid.push(k as u32, *x, *v, mass, rest_density, rest_density * g * depth);
+            let depth = if gravity[D - 1] < 0.0 {
+                (top - x[D - 1]).max(0.0)
+            } else {
+                0.0
+            };
+            fluid.push(
+                k as u32,
+                *x,
+                *v,
+                mass,
+                rest_density,
+                rest_density * g * depth,
+            );
         }
 
         // Default runaway speed: 20 √(|g| L), L the extent of the scene along the last axis.
-        let (lo, hi) = fluid.position.iter().chain(&boundary.position).fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), x| {
-            (lo.min(x[D - 1]), hi.max(x[D - 1]))
-        });
+        let (lo, hi) = fluid
+            .position
+            .iter()
+            .chain(&boundary.position)
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x[D - 1]), hi.max(x[D - 1]))
+            });
         let extent = (hi - lo).max(4.0 * r);
         let speed_scale = (g.max(1.0) * extent).sqrt();
-        let max_start_speed = sample.velocity.iter().map(|v| v.norm()).fold(0.0, Real::max);
-        let runaway_speed = scene.stability.runaway_speed.unwrap_or(20.0 * speed_scale + 10.0 * max_start_speed);
+        let max_start_speed = sample
+            .velocity
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, Real::max);
+        let runaway_speed = scene
+            .stability
+            .runaway_speed
+            .unwrap_or(20.0 * speed_scale + 10.0 * max_start_speed);
 
         let boundary_grid = Grid::build(&boundary.position, kernel.support());
         Ok(Self {
@@ -232,17 +272,28 @@ impl<const D: usize> Simulation<D> {
         } else {
             self.fluid_fluid.heap_bytes() + self.fluid_boundary.heap_bytes()
         };
-        self.fluid.heap_bytes() + self.boundary.len() * (8 * D + 8) + pairs_estimate + self.fluid.len() * 8 * D * 8
+        self.fluid.heap_bytes()
+            + self.boundary.len() * (8 * D + 8)
+            + pairs_estimate
+            + self.fluid.len() * 8 * D * 8
     }
 
     /// The time step the policy gives for the current velocities.
     pub fn next_dt(&self) -> Real {
         match self.settings.time_step {
             TimeStep::Fixed(dt) => dt,
-            TimeStep::Cfl { number, min_dt, max_dt } => {
+            TimeStep::Cfl {
+                number,
+                min_dt,
+                max_dt,
+            } => {
                 let v = &self.fluid.velocity;
                 let vmax = max_deterministic(v.len(), |i| v[i].norm());
-                let dt = if vmax > 0.0 { number * 2.0 * self.settings.particle_radius / vmax } else { max_dt };
+                let dt = if vmax > 0.0 {
+                    number * 2.0 * self.settings.particle_radius / vmax
+                } else {
+                    max_dt
+                };
                 dt.clamp(min_dt, max_dt)
             }
         }
@@ -260,8 +311,10 @@ impl<const D: usize> Simulation<D> {
         let x = &self.fluid.position;
         self.fluid_fluid = NeighborList::build(x, x, &grid, h, true);
         self.fluid_fluid.cache_kernel(x, x, &self.kernel);
-        self.fluid_boundary = NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
-        self.fluid_boundary.cache_kernel(x, &self.boundary.position, &self.kernel);
+        self.fluid_boundary =
+            NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
+        self.fluid_boundary
+            .cache_kernel(x, &self.boundary.position, &self.kernel);
     }
 
     /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).
@@ -283,7 +336,8 @@ impl<const D: usize> Simulation<D> {
         let g = self.settings.gravity;
         let n = self.fluid.len();
         self.v_star.clear();
-        self.v_star.extend(self.fluid.velocity.iter().map(|v| v + g * dt));
+        self.v_star
+            .extend(self.fluid.velocity.iter().map(|v| v + g * dt));
         if self.settings.viscosity <= 0.0 {
             return None;
         }
@@ -296,7 +350,9 @@ impl<const D: usize> Simulation<D> {
             &self.fluid.density,
         );
         // Warm start v* + Δv of the previous step.
-        let mut v: Vec<Vector<D>> = (0..n).map(|i| self.v_star[i] + self.fluid.implicit_dv[i]).collect();
+        let mut v: Vec<Vector<D>> = (0..n)
+            .map(|i| self.v_star[i] + self.fluid.implicit_dv[i])
+            .collect();
         let stats = implicit::solve(
             &self.fluid.mass,
             &self.v_star,
@@ -307,8 +363,8 @@ impl<const D: usize> Simulation<D> {
             &mut self.cg_work,
             &mut v,
         );
-        for i in 0..n {
-            self.fluid.implicit_dv[i] = v[i] - self.v_star[i];
+        for ((dv, new), old) in self.fluid.implicit_dv.iter_mut().zip(&v).zip(&self.v_star) {
+            *dv = new - old;
         }
         self.v_star = v;
         Some(stats)
@@ -326,17 +382,29 @@ impl<const D: usize> Simulation<D> {
             rest_density: self.settings.rest_density,
         };
         self.accel.resize(self.fluid.len(), Vector::<D>::zeros());
-        pressure::solve(&view, dt, &self.settings.pressure, &mut self.pressure_work, &mut self.fluid.pressure, &mut self.accel)
+        pressure::solve(
+            &view,
+            dt,
+            &self.settings.pressure,
+            &mut self.pressure_work,
+            &mut self.fluid.pressure,
+            &mut self.accel,
+        )
     }
 
     /// Part 6: symplectic Euler.
     fn integrate(&mut self, dt: Real) {
         use rayon::prelude::*;
         let (v_star, accel) = (&self.v_star, &self.accel);
-        self.fluid.velocity.par_iter_mut().zip(self.fluid.position.par_iter_mut()).enumerate().for_each(|(i, (v, x))| {
-            *v = v_star[i] + accel[i] * dt;
-            *x += *v * dt;
-        });
+        self.fluid
+            .velocity
+            .par_iter_mut()
+            .zip(self.fluid.position.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (v, x))| {
+                *v = v_star[i] + accel[i] * dt;
+                *x += *v * dt;
+            });
     }
 
     /// Advances the simulation by one time step.
@@ -394,7 +462,10 @@ impl<const D: usize> Simulation<D> {
             .unwrap_or(0);
         let speed = f.velocity[bad].norm();
         let reason = if speed.is_finite() && f.position[bad].iter().all(|c| c.is_finite()) {
-            format!("speed {speed:.3e} m/s exceeds the runaway limit {:.3e} m/s", self.settings.runaway_speed)
+            format!(
+                "speed {speed:.3e} m/s exceeds the runaway limit {:.3e} m/s",
+                self.settings.runaway_speed
+            )
         } else {
             "non-finite position or velocity (NaN/inf)".to_string()
         };

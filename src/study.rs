@@ -8,8 +8,8 @@
 //! Exit codes: 0 all checks passed, 1 a check failed, 2 bad arguments or configuration, 3 a simulation became
 //! unstable (its outputs are flushed and the failure is in the report).
 
-use crate::output::{write_csv, Recorder, RrdTarget, TableWriter};
 use crate::math::Real;
+use crate::output::{write_csv, Recorder, RrdTarget, TableWriter};
 use anyhow::Context;
 use clap::Parser;
 use polars::prelude::{Column, DataFrame};
@@ -91,7 +91,8 @@ pub fn merge_config<C: StudyConfig>(defaults: C, overrides: Option<&str>) -> Res
         let body = if text.starts_with('{') {
             text.to_string()
         } else {
-            std::fs::read_to_string(text).map_err(|e| format!("cannot read config file {text}: {e}"))?
+            std::fs::read_to_string(text)
+                .map_err(|e| format!("cannot read config file {text}: {e}"))?
         };
         let parsed: serde_json::Value =
             serde_json::from_str(&body).map_err(|e| format!("malformed config JSON: {e}"))?;
@@ -102,7 +103,9 @@ pub fn merge_config<C: StudyConfig>(defaults: C, overrides: Option<&str>) -> Res
         for (k, v) in fields {
             if !target.contains_key(&k) {
                 let known: Vec<&String> = target.keys().collect();
-                return Err(format!("unknown config field `{k}`; known fields: {known:?}"));
+                return Err(format!(
+                    "unknown config field `{k}`; known fields: {known:?}"
+                ));
             }
             target.insert(k, v);
         }
@@ -135,16 +138,38 @@ impl Study {
         }
         if let Some(n) = args.threads {
             anyhow::ensure!(n >= 1, "--threads must be at least 1");
-            rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("setting up threads")?;
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build_global()
+                .context("setting up threads")?;
         }
-        let out_dir = args.out.clone().unwrap_or_else(|| PathBuf::from("target/studies").join(name));
-        std::fs::create_dir_all(&out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-        std::fs::write(out_dir.join("config.json"), serde_json::to_string_pretty(&config)?)?;
-        let target = if args.no_rrd { RrdTarget::None } else { RrdTarget::File(out_dir.join(format!("{name}.rrd"))) };
+        let out_dir = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("target/studies").join(name));
+        std::fs::create_dir_all(&out_dir)
+            .with_context(|| format!("creating {}", out_dir.display()))?;
+        std::fs::write(
+            out_dir.join("config.json"),
+            serde_json::to_string_pretty(&config)?,
+        )?;
+        let target = if args.no_rrd {
+            RrdTarget::None
+        } else {
+            RrdTarget::File(out_dir.join(format!("{name}.rrd")))
+        };
         let recorder = Recorder::new(name, &target)?;
         let tables = TableWriter::create(&out_dir, None)?;
         Ok((
-            Study { name: name.to_string(), args, out_dir, recorder, tables, checks: Vec::new(), unstable: false },
+            Study {
+                name: name.to_string(),
+                args,
+                out_dir,
+                recorder,
+                tables,
+                checks: Vec::new(),
+                unstable: false,
+            },
             config,
         ))
     }
@@ -156,7 +181,16 @@ impl Study {
 
     /// Records a comparison.
     #[allow(clippy::too_many_arguments)]
-    pub fn check(&mut self, case: &str, check: &str, measured: Real, expected: Real, tolerance: Real, unit: &str, passed: bool) {
+    pub fn check(
+        &mut self,
+        case: &str,
+        check: &str,
+        measured: Real,
+        expected: Real,
+        tolerance: Real,
+        unit: &str,
+        passed: bool,
+    ) {
         self.checks.push(Check {
             case: case.into(),
             check: check.into(),
@@ -169,13 +203,28 @@ impl Study {
     }
 
     /// Two-sided check `|measured − expected| ≤ tolerance`.
-    pub fn check_close(&mut self, case: &str, check: &str, measured: Real, expected: Real, tolerance: Real, unit: &str) {
+    pub fn check_close(
+        &mut self,
+        case: &str,
+        check: &str,
+        measured: Real,
+        expected: Real,
+        tolerance: Real,
+        unit: &str,
+    ) {
         let ok = (measured - expected).abs() <= tolerance;
         self.check(case, check, measured, expected, tolerance, unit, ok);
     }
 
     /// One-sided check `measured ≤ limit` (reported with expected 0 and tolerance = limit).
-    pub fn check_at_most(&mut self, case: &str, check: &str, measured: Real, limit: Real, unit: &str) {
+    pub fn check_at_most(
+        &mut self,
+        case: &str,
+        check: &str,
+        measured: Real,
+        limit: Real,
+        unit: &str,
+    ) {
         self.check(case, check, measured, 0.0, limit, unit, measured <= limit);
     }
 
@@ -218,17 +267,46 @@ impl Study {
         let c = &self.checks;
         let mut df = DataFrame::new_infer_height(vec![
             Column::new("study".into(), vec![self.name.clone(); c.len()]),
-            Column::new("case".into(), c.iter().map(|x| x.case.clone()).collect::<Vec<_>>()),
-            Column::new("check".into(), c.iter().map(|x| x.check.clone()).collect::<Vec<_>>()),
-            Column::new("measured".into(), c.iter().map(|x| x.measured).collect::<Vec<_>>()),
-            Column::new("expected".into(), c.iter().map(|x| x.expected).collect::<Vec<_>>()),
-            Column::new("tolerance".into(), c.iter().map(|x| x.tolerance).collect::<Vec<_>>()),
-            Column::new("unit".into(), c.iter().map(|x| x.unit.clone()).collect::<Vec<_>>()),
-            Column::new("passed".into(), c.iter().map(|x| x.passed).collect::<Vec<_>>()),
+            Column::new(
+                "case".into(),
+                c.iter().map(|x| x.case.clone()).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "check".into(),
+                c.iter().map(|x| x.check.clone()).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "measured".into(),
+                c.iter().map(|x| x.measured).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "expected".into(),
+                c.iter().map(|x| x.expected).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "tolerance".into(),
+                c.iter().map(|x| x.tolerance).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "unit".into(),
+                c.iter().map(|x| x.unit.clone()).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "passed".into(),
+                c.iter().map(|x| x.passed).collect::<Vec<_>>(),
+            ),
         ])?;
         write_csv(&mut df, &self.out_dir.join("report.csv"))?;
-        println!("\n{} — {} checks, written to {}", self.name, c.len(), self.out_dir.display());
-        println!("{:<14} {:<46} {:>13} {:>13} {:>11} {:<8} {}", "case", "check", "measured", "expected", "tolerance", "unit", "result");
+        println!(
+            "\n{} — {} checks, written to {}",
+            self.name,
+            c.len(),
+            self.out_dir.display()
+        );
+        println!(
+            "{:<14} {:<46} {:>13} {:>13} {:>11} {:<8} result",
+            "case", "check", "measured", "expected", "tolerance", "unit"
+        );
         for x in c {
             println!(
                 "{:<14} {:<46} {:>13.5e} {:>13.5e} {:>11.3e} {:<8} {}",
@@ -242,7 +320,15 @@ impl Study {
             );
         }
         let all = c.iter().all(|x| x.passed) && !c.is_empty();
-        println!("{}: {}", self.name, if all { "all checks passed" } else { "SOME CHECKS FAILED" });
+        println!(
+            "{}: {}",
+            self.name,
+            if all {
+                "all checks passed"
+            } else {
+                "SOME CHECKS FAILED"
+            }
+        );
         Ok(all)
     }
 }
@@ -260,15 +346,23 @@ mod tests {
     }
     impl Default for Cfg {
         fn default() -> Self {
-            Cfg { dim: 2, particle_radius: 0.01 }
+            Cfg {
+                dim: 2,
+                particle_radius: 0.01,
+            }
         }
     }
     impl StudyConfig for Cfg {
         fn quick() -> Self {
-            Cfg { dim: 2, particle_radius: 0.02 }
+            Cfg {
+                dim: 2,
+                particle_radius: 0.02,
+            }
         }
         fn validate(&self) -> Result<(), String> {
-            (self.particle_radius > 0.0).then_some(()).ok_or("particle_radius must be > 0".into())
+            (self.particle_radius > 0.0)
+                .then_some(())
+                .ok_or("particle_radius must be > 0".into())
         }
     }
 
@@ -276,7 +370,13 @@ mod tests {
     fn config_overrides_merge_and_unknown_fields_are_rejected() {
         assert_eq!(merge_config(Cfg::quick(), None).unwrap(), Cfg::quick());
         let c = merge_config(Cfg::default(), Some(r#"{"dim": 3}"#)).unwrap();
-        assert_eq!(c, Cfg { dim: 3, particle_radius: 0.01 });
+        assert_eq!(
+            c,
+            Cfg {
+                dim: 3,
+                particle_radius: 0.01
+            }
+        );
         let e = merge_config(Cfg::default(), Some(r#"{"dimm": 3}"#)).unwrap_err();
         assert!(e.contains("dimm"), "{e}");
         let e = merge_config(Cfg::default(), Some(r#"{"dim": "three"}"#)).unwrap_err();

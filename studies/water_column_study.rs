@@ -11,7 +11,9 @@
 
 use porous_sph::math::Real;
 use porous_sph::run::{run, Observer, RunError};
-use porous_sph::scene::{Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep};
+use porous_sph::scene::{
+    Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep,
+};
 use porous_sph::solver::{Simulation, StepStats};
 use porous_sph::study::{Study, StudyConfig};
 use serde::{Deserialize, Serialize};
@@ -19,8 +21,16 @@ use serde::{Deserialize, Serialize};
 const STUDY: &str = "water_column_study";
 
 /// Martin & Moyce (1952), column of aspect 2 (MODEL.md): `(T, Z)`.
-const MARTIN_MOYCE: [(Real, Real); 8] =
-    [(0.83, 1.22), (1.22, 1.47), (2.00, 2.29), (2.55, 3.00), (3.35, 4.13), (4.03, 4.94), (4.42, 5.88), (5.09, 6.98)];
+const MARTIN_MOYCE: [(Real, Real); 8] = [
+    (0.83, 1.22),
+    (1.22, 1.47),
+    (2.00, 2.29),
+    (2.55, 3.00),
+    (3.35, 4.13),
+    (4.03, 4.94),
+    (4.42, 5.88),
+    (5.09, 6.98),
+];
 /// Data compared: `T ≤ 3.5`.
 const T_MAX: Real = 3.5;
 /// Largest time shift that may be fitted.
@@ -70,12 +80,19 @@ impl Default for Config {
 
 impl StudyConfig for Config {
     fn quick() -> Self {
-        Self { particle_radius: 0.005, settle_time: 1.0, ..Self::default() }
+        Self {
+            particle_radius: 0.005,
+            settle_time: 1.0,
+            ..Self::default()
+        }
     }
 
     fn validate(&self) -> Result<(), String> {
         if self.dim != 2 && self.dim != 3 {
-            return Err(format!("config field `dim` must be 2 or 3 (got {})", self.dim));
+            return Err(format!(
+                "config field `dim` must be 2 or 3 (got {})",
+                self.dim
+            ));
         }
         for (name, v) in [
             ("particle_radius", self.particle_radius),
@@ -88,7 +105,9 @@ impl StudyConfig for Config {
             ("max_dt", self.max_dt),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("config field `{name}` must be a finite number > 0 (got {v})"));
+                return Err(format!(
+                    "config field `{name}` must be a finite number > 0 (got {v})"
+                ));
             }
         }
         if self.tank_length < 2.0 * self.column_width {
@@ -115,12 +134,30 @@ fn scene(c: &Config, tank_length: Real, end_time: Real) -> Scene {
         particle_radius: c.particle_radius,
         gravity: None,
         end_time,
-        time_step: TimeStep::Cfl { number: c.cfl, min_dt: 1e-6, max_dt: c.max_dt },
-        fluid: FluidMaterial { rest_density: 1000.0, viscosity: c.viscosity },
-        pressure_solver: PressureSolverSettings { tolerance: c.pressure_tolerance, ..Default::default() },
+        time_step: TimeStep::Cfl {
+            number: c.cfl,
+            min_dt: 1e-6,
+            max_dt: c.max_dt,
+        },
+        fluid: FluidMaterial {
+            rest_density: 1000.0,
+            viscosity: c.viscosity,
+        },
+        pressure_solver: PressureSolverSettings {
+            tolerance: c.pressure_tolerance,
+            ..Default::default()
+        },
         velocity_solver: Default::default(),
-        fluid_blocks: vec![FluidBlock { min: vec![0.0; d], max: block_max, velocity: None }],
-        boundaries: vec![Boundary::Tank(TankShape { min: vec![0.0; d], max: tank_max, open_top: true })],
+        fluid_blocks: vec![FluidBlock {
+            min: vec![0.0; d],
+            max: block_max,
+            velocity: None,
+        }],
+        boundaries: vec![Boundary::Tank(TankShape {
+            min: vec![0.0; d],
+            max: tank_max,
+            open_top: true,
+        })],
         stability: Default::default(),
         output: Default::default(),
     }
@@ -137,7 +174,13 @@ struct Probe {
 impl<const D: usize> Observer<D> for Probe {
     fn observe(&mut self, sim: &Simulation<D>, s: &StepStats) -> anyhow::Result<()> {
         let r = sim.settings().particle_radius;
-        let front = sim.fluid().position.iter().map(|x| x[0]).fold(Real::NEG_INFINITY, Real::max) + r;
+        let front = sim
+            .fluid()
+            .position
+            .iter()
+            .map(|x| x[0])
+            .fold(Real::NEG_INFINITY, Real::max)
+            + r;
         self.front.push((s.time, front));
         self.max_speed.push((s.time, s.max_speed));
         self.density_error.push(s.pressure.density_error_avg);
@@ -145,7 +188,12 @@ impl<const D: usize> Observer<D> for Probe {
     }
 }
 
-fn simulate<const D: usize>(study: &mut Study, case: &str, scene: &Scene, probe: &mut Probe) -> Option<Simulation<D>> {
+fn simulate<const D: usize>(
+    study: &mut Study,
+    case: &str,
+    scene: &Scene,
+    probe: &mut Probe,
+) -> Option<Simulation<D>> {
     let mut sim = match Simulation::<D>::from_scene(scene) {
         Ok(s) => s,
         Err(e) => {
@@ -153,15 +201,30 @@ fn simulate<const D: usize>(study: &mut Study, case: &str, scene: &Scene, probe:
             return None;
         }
     };
-    println!("{STUDY}: case {case}: {} fluid particles, {} boundary particles", sim.fluid().len(), sim.boundary().len());
+    println!(
+        "{STUDY}: case {case}: {} fluid particles, {} boundary particles",
+        sim.fluid().len(),
+        sim.boundary().len()
+    );
     study.recorder.set_case(case, 1.0 / 30.0);
     study.tables.set_case(case);
     let started = std::time::Instant::now();
     let result = {
-        let Study { recorder, tables, .. } = study;
-        run(&mut sim, scene.end_time, &mut [probe, tables, recorder], None)
+        let Study {
+            recorder, tables, ..
+        } = study;
+        run(
+            &mut sim,
+            scene.end_time,
+            &mut [probe, tables, recorder],
+            None,
+        )
     };
-    println!("{STUDY}: case {case}: {} steps in {:.1} s wall", sim.step_count(), started.elapsed().as_secs_f64());
+    println!(
+        "{STUDY}: case {case}: {} steps in {:.1} s wall",
+        sim.step_count(),
+        started.elapsed().as_secs_f64()
+    );
     match result {
         Ok(_) => Some(sim),
         Err(RunError::Unstable(e)) => {
@@ -179,14 +242,21 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let case = "hydrostatic";
     let scene = scene(c, c.column_width, c.settle_time);
     let mut probe = Probe::default();
-    let Some(sim) = simulate::<D>(study, case, &scene, &mut probe) else { return };
+    let Some(sim) = simulate::<D>(study, case, &scene, &mut probe) else {
+        return;
+    };
     let f = sim.fluid();
     let rho0 = sim.settings().rest_density;
     let g = sim.settings().gravity.norm();
     let r = c.particle_radius;
     let h = sim.kernel().support();
     let l = c.column_height;
-    let surface = f.position.iter().map(|x| x[D - 1]).fold(Real::NEG_INFINITY, Real::max) + r;
+    let surface = f
+        .position
+        .iter()
+        .map(|x| x[D - 1])
+        .fold(Real::NEG_INFINITY, Real::max)
+        + r;
     let mut sq = 0.0;
     let mut n = 0usize;
     let mut profile = Vec::new();
@@ -200,24 +270,53 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
         n += 1;
         profile.push([depth / l, p / (rho0 * g * l)]);
     }
-    let rms = if n > 0 { (sq / n as Real).sqrt() } else { Real::NAN };
+    let rms = if n > 0 {
+        (sq / n as Real).sqrt()
+    } else {
+        Real::NAN
+    };
     study.check_at_most(case, "pressure RMS error / (rho g L)", rms, 0.03, "1");
     // The solver's average density error over the last quarter of the run.
     let tail = probe.density_error.len() * 3 / 4;
-    let err = probe.density_error[tail..].iter().copied().fold(0.0, Real::max);
-    study.check_at_most(case, "average density error (max over last 25%)", err, c.pressure_tolerance, "1");
+    let err = probe.density_error[tail..]
+        .iter()
+        .copied()
+        .fold(0.0, Real::max);
+    study.check_at_most(
+        case,
+        "average density error (max over last 25%)",
+        err,
+        c.pressure_tolerance,
+        "1",
+    );
     let final_speed = probe.max_speed.last().map_or(Real::NAN, |s| s.1);
-    study.check_at_most(case, "max speed at rest / sqrt(g L)", final_speed / (g * l).sqrt(), 1e-3, "1");
+    study.check_at_most(
+        case,
+        "max speed at rest / sqrt(g L)",
+        final_speed / (g * l).sqrt(),
+        1e-3,
+        "1",
+    );
     let surface_drop = l - surface;
-    study.check_at_most(case, "free-surface drop / particle spacing", surface_drop.abs() / (2.0 * r), 0.5, "1");
+    study.check_at_most(
+        case,
+        "free-surface drop / particle spacing",
+        surface_drop.abs() / (2.0 * r),
+        0.5,
+        "1",
+    );
 
     // Overlay: expected and measured pressure against depth.
     profile.sort_by(|a, b| a[0].total_cmp(&b[0]));
     // Dimensionless: depth / L against p / (ρ g L); the expected line is the diagonal.
     let expected = [[0.0, 0.0], [1.0, 1.0]];
     let t = sim.time();
-    let _ = study.recorder.log_line("analysis/pressure_expected", t, &expected, [40, 40, 40]);
-    let _ = study.recorder.log_line("analysis/pressure_measured", t, &profile, [200, 60, 30]);
+    let _ = study
+        .recorder
+        .log_line("analysis/pressure_expected", t, &expected, [40, 40, 40]);
+    let _ = study
+        .recorder
+        .log_line("analysis/pressure_measured", t, &profile, [200, 60, 30]);
 }
 
 /// Surge front `Z(T)` interpolated from the probe samples.
@@ -245,7 +344,11 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
     }
     let z = |tt: Real, shift: Real| front_at(&probe.front, (tt + shift).max(0.0) * time_unit) / a;
     let data: Vec<_> = MARTIN_MOYCE.iter().filter(|d| d.0 <= T_MAX).collect();
-    let max_rel = |shift: Real| data.iter().map(|&&(tt, zz)| ((z(tt, shift) - zz) / zz).abs()).fold(0.0, Real::max);
+    let max_rel = |shift: Real| {
+        data.iter()
+            .map(|&&(tt, zz)| ((z(tt, shift) - zz) / zz).abs())
+            .fold(0.0, Real::max)
+    };
     // Fit the shift on a grid of 0.005 within ±0.2.
     let steps = (SHIFT_LIMIT / 0.005).round() as i32;
     let (shift, err) = (-steps..=steps)
@@ -253,19 +356,47 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
         .map(|s| (s, max_rel(s)))
         .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.abs().total_cmp(&y.0.abs())))
         .unwrap();
-    println!("{STUDY}: dam break: fitted time shift {shift:+.3}, max relative front error {err:.3}");
+    println!(
+        "{STUDY}: dam break: fitted time shift {shift:+.3}, max relative front error {err:.3}"
+    );
     for &&(tt, zz) in &data {
-        println!("  T = {tt:.2}: Z measured {:.3}, Martin & Moyce {zz:.2}", z(tt, shift));
+        println!(
+            "  T = {tt:.2}: Z measured {:.3}, Martin & Moyce {zz:.2}",
+            z(tt, shift)
+        );
     }
-    study.check_at_most(case, "surge front max relative error (T<=3.5)", err, 0.10, "1");
-    study.check_at_most(case, "fitted time shift |dT|", shift.abs(), SHIFT_LIMIT, "1");
-    println!("{STUDY}: dam break: max relative front error without a shift {:.3}", max_rel(0.0));
+    study.check_at_most(
+        case,
+        "surge front max relative error (T<=3.5)",
+        err,
+        0.10,
+        "1",
+    );
+    study.check_at_most(
+        case,
+        "fitted time shift |dT|",
+        shift.abs(),
+        SHIFT_LIMIT,
+        "1",
+    );
+    println!(
+        "{STUDY}: dam break: max relative front error without a shift {:.3}",
+        max_rel(0.0)
+    );
 
-    let measured: Vec<[Real; 2]> = probe.front.iter().map(|&(t, x)| [t / time_unit - shift, x / a]).collect();
+    let measured: Vec<[Real; 2]> = probe
+        .front
+        .iter()
+        .map(|&(t, x)| [t / time_unit - shift, x / a])
+        .collect();
     let expected: Vec<[Real; 2]> = MARTIN_MOYCE.iter().map(|&(t, z)| [t, z]).collect();
     let t = end;
-    let _ = study.recorder.log_line("analysis/front_martin_moyce", t, &expected, [40, 40, 40]);
-    let _ = study.recorder.log_line("analysis/front_measured", t, &measured, [30, 90, 200]);
+    let _ = study
+        .recorder
+        .log_line("analysis/front_martin_moyce", t, &expected, [40, 40, 40]);
+    let _ = study
+        .recorder
+        .log_line("analysis/front_measured", t, &measured, [30, 90, 200]);
 }
 
 fn main() {

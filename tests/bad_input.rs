@@ -24,8 +24,12 @@ fn variant(from: &str, to: &str) -> String {
 }
 
 fn porous(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_porous")).args(args).output().expect("run porous");
-    let text = String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
+    let out = Command::new(env!("CARGO_BIN_EXE_porous"))
+        .args(args)
+        .output()
+        .expect("run porous");
+    let text =
+        String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout);
     (out.status.code().unwrap_or(-1), text)
 }
 
@@ -33,11 +37,21 @@ fn expect_rejected(name: &str, text: &str, needle: &str) {
     let path = scene_file(name, text);
     let p = path.to_str().unwrap();
     let out_dir = path.with_extension("out");
-    for args in [vec!["check", p], vec!["run", p, "--no-rrd", "--out", out_dir.to_str().unwrap()]] {
+    for args in [
+        vec!["check", p],
+        vec!["run", p, "--no-rrd", "--out", out_dir.to_str().unwrap()],
+    ] {
         let (code, msg) = porous(&args);
         assert!(!msg.contains("panicked"), "{name}: panic: {msg}");
-        assert_eq!(code, 2, "{name} ({:?}): exit code {code}, output: {msg}", args[0]);
-        assert!(msg.contains(needle), "{name}: message should name `{needle}`: {msg}");
+        assert_eq!(
+            code, 2,
+            "{name} ({:?}): exit code {code}, output: {msg}",
+            args[0]
+        );
+        assert!(
+            msg.contains(needle),
+            "{name}: message should name `{needle}`: {msg}"
+        );
     }
 }
 
@@ -102,7 +116,7 @@ fn missing_file_is_bad_input() {
 #[test]
 fn bad_cli_values_are_bad_input() {
     let path = scene_file("good_cli", GOOD);
-    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--no-rrd", "--until", "-1"]);
+    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--no-rrd", "--until=-1"]);
     assert_eq!(code, 2, "{msg}");
     assert!(msg.contains("--until"), "{msg}");
     let (code, msg) = porous(&["run", path.to_str().unwrap(), "--threads", "zero"]);
@@ -122,13 +136,27 @@ fn an_unstable_run_exits_with_code_3_and_keeps_its_outputs() {
     let path = scene_file("runaway", text);
     let out = path.with_extension("out");
     let _ = std::fs::remove_dir_all(&out);
-    let (code, msg) = porous(&["run", path.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (code, msg) = porous(&[
+        "run",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 3, "{msg}");
     assert!(msg.contains("unstable") && msg.contains("runaway"), "{msg}");
     let steps = std::fs::read_to_string(out.join("steps.csv")).expect("steps.csv is flushed");
     // Free fall reaches 0.5 m/s after about 0.05 s: dozens of 1 ms steps must be on disk.
-    assert!(steps.lines().count() > 20, "steps.csv has {} lines", steps.lines().count());
-    for f in ["steps.parquet", "residuals.parquet", "particles.parquet", "runaway.rrd"] {
+    assert!(
+        steps.lines().count() > 20,
+        "steps.csv has {} lines",
+        steps.lines().count()
+    );
+    for f in [
+        "steps.parquet",
+        "residuals.parquet",
+        "particles.parquet",
+        "runaway.rrd",
+    ] {
         let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 0, "{f} missing or empty after an unstable run");
     }

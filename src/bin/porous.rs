@@ -19,7 +19,11 @@ use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Parser)]
-#[command(name = "porous", version, about = "Implicit incompressible porous flow with SPH")]
+#[command(
+    name = "porous",
+    version,
+    about = "Implicit incompressible porous flow with SPH"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -62,13 +66,23 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Check { scene } => check(&scene),
-        Command::Run { scene, out, until, no_rrd, connect, threads } => {
+        Command::Run {
+            scene,
+            out,
+            until,
+            no_rrd,
+            connect,
+            threads,
+        } => {
             if let Some(n) = threads {
                 if n == 0 {
                     eprintln!("error: --threads must be at least 1");
                     return ExitCode::from(EXIT_BAD_INPUT);
                 }
-                rayon::ThreadPoolBuilder::new().num_threads(n).build_global().expect("first thread-pool setup");
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()
+                    .expect("first thread-pool setup");
             }
             if let Some(t) = until {
                 if !(t.is_finite() && t > 0.0) {
@@ -83,7 +97,10 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_BAD_INPUT);
                 }
             };
-            let stem = scene.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+            let stem = scene
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scene".into());
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(&stem));
             let target = match (no_rrd, connect) {
                 (true, _) => RrdTarget::None,
@@ -99,7 +116,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn check(path: &PathBuf) -> ExitCode {
+fn check(path: &std::path::Path) -> ExitCode {
     let scene = match Scene::from_file(path) {
         Ok(s) => s,
         Err(e) => {
@@ -109,15 +126,25 @@ fn check(path: &PathBuf) -> ExitCode {
     };
     fn summary<const D: usize>(scene: &Scene) -> Result<(), porous_sph::scene::SceneError> {
         let sim = Simulation::<D>::from_scene(scene)?;
-        println!("scene ok: {}D, particle radius {} m, end time {} s", D, scene.particle_radius, scene.end_time);
+        println!(
+            "scene ok: {}D, particle radius {} m, end time {} s",
+            D, scene.particle_radius, scene.end_time
+        );
         println!("  fluid particles:    {}", sim.fluid().len());
         println!("  solid particles:    0");
         println!("  boundary particles: {}", sim.boundary().len());
-        println!("  memory estimate:    {:.1} MiB", sim.memory_bytes() as f64 / (1024.0 * 1024.0));
+        println!(
+            "  memory estimate:    {:.1} MiB",
+            sim.memory_bytes() as f64 / (1024.0 * 1024.0)
+        );
         println!("  time step:          {:?}", scene.time_step);
         Ok(())
     }
-    let result = if scene.dim == 2 { summary::<2>(&scene) } else { summary::<3>(&scene) };
+    let result = if scene.dim == 2 {
+        summary::<2>(&scene)
+    } else {
+        summary::<3>(&scene)
+    };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -152,7 +179,13 @@ impl<const D: usize> Observer<D> for Progress {
     }
 }
 
-fn run_scene<const D: usize>(scene: &Scene, out: &PathBuf, target: RrdTarget, end: f64, name: &str) -> ExitCode {
+fn run_scene<const D: usize>(
+    scene: &Scene,
+    out: &PathBuf,
+    target: RrdTarget,
+    end: f64,
+    name: &str,
+) -> ExitCode {
     let mut sim = match Simulation::<D>::from_scene(scene) {
         Ok(s) => s,
         Err(e) => {
@@ -183,10 +216,15 @@ fn run_scene<const D: usize>(scene: &Scene, out: &PathBuf, target: RrdTarget, en
     }
     let bar = ProgressBar::new((end * 1e3).ceil() as u64);
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos:>7}/{len} ms simulated [{elapsed_precise}] {msg}")
-            .expect("static template"),
+        ProgressStyle::with_template(
+            "{bar:30} {pos:>7}/{len} ms simulated [{elapsed_precise}] {msg}",
+        )
+        .expect("static template"),
     );
-    let mut progress = Progress { bar, started: Instant::now() };
+    let mut progress = Progress {
+        bar,
+        started: Instant::now(),
+    };
     println!(
         "porous: {}D scene {name}: {} fluid, {} boundary particles; writing to {}",
         D,
@@ -194,19 +232,35 @@ fn run_scene<const D: usize>(scene: &Scene, out: &PathBuf, target: RrdTarget, en
         sim.boundary().len(),
         out.display()
     );
-    let outcome = run(&mut sim, end, &mut [&mut progress, &mut tables, &mut rec], Some(&stop));
+    let outcome = run(
+        &mut sim,
+        end,
+        &mut [&mut progress, &mut tables, &mut rec],
+        Some(&stop),
+    );
     let closed = tables.close().and(rec.close());
     let code = match outcome {
         Ok(Outcome::Completed) => {
-            println!("porous: reached t = {:.4} s after {} steps", sim.time(), sim.step_count());
+            println!(
+                "porous: reached t = {:.4} s after {} steps",
+                sim.time(),
+                sim.step_count()
+            );
             ExitCode::SUCCESS
         }
         Ok(Outcome::Interrupted) => {
-            println!("porous: interrupted at t = {:.4} s (step {}); outputs flushed", sim.time(), sim.step_count());
+            println!(
+                "porous: interrupted at t = {:.4} s (step {}); outputs flushed",
+                sim.time(),
+                sim.step_count()
+            );
             ExitCode::SUCCESS
         }
         Err(RunError::Unstable(e)) => {
-            eprintln!("error: {e}; outputs up to this step are flushed to {}", out.display());
+            eprintln!(
+                "error: {e}; outputs up to this step are flushed to {}",
+                out.display()
+            );
             ExitCode::from(EXIT_UNSTABLE)
         }
         Err(e) => {

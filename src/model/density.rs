@@ -6,14 +6,21 @@ use crate::neighbors::{Grid, NeighborList};
 use rayon::prelude::*;
 
 /// Akinci et al. 2012 boundary volumes `V_b = 1 / Σ_b' W_bb'` (self term included), over all boundary samples.
-pub fn boundary_volumes<const D: usize>(positions: &[Vector<D>], kernel: &CubicSpline<D>) -> Vec<Real> {
+pub fn boundary_volumes<const D: usize>(
+    positions: &[Vector<D>],
+    kernel: &CubicSpline<D>,
+) -> Vec<Real> {
     let grid = Grid::build(positions, kernel.support());
     let list = NeighborList::build(positions, positions, &grid, kernel.support(), true);
     (0..positions.len())
         .into_par_iter()
         .map(|b| {
-            let sum: Real =
-                kernel.w_zero() + list.of(b).iter().map(|&c| kernel.w(&(positions[b] - positions[c as usize]))).sum::<Real>();
+            let sum: Real = kernel.w_zero()
+                + list
+                    .of(b)
+                    .iter()
+                    .map(|&c| kernel.w(&(positions[b] - positions[c as usize])))
+                    .sum::<Real>();
             1.0 / sum
         })
         .collect()

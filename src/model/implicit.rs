@@ -64,12 +64,15 @@ fn apply<const D: usize>(
     for t in terms {
         t.add_product(x, out);
     }
-    out.par_iter_mut().enumerate().for_each(|(i, o)| *o = x[i] * mass[i] - *o * dt);
+    out.par_iter_mut()
+        .enumerate()
+        .for_each(|(i, o)| *o = x[i] * mass[i] - *o * dt);
 }
 
 /// Solves Eq. 23 for `v` (which holds the warm start on entry and the solution on exit).
 ///
 /// `v_star` is the velocity after external forces, `mass` the particle masses.
+#[allow(clippy::too_many_arguments)] // the system's parts are distinct inputs; bundling them would hide which is which
 pub fn solve<const D: usize>(
     mass: &[Real],
     v_star: &[Vector<D>],
@@ -82,7 +85,13 @@ pub fn solve<const D: usize>(
 ) -> CgStats {
     let n = v.len();
     let zero = Vector::<D>::zeros();
-    for buf in [&mut work.rhs, &mut work.r, &mut work.z, &mut work.p, &mut work.ap] {
+    for buf in [
+        &mut work.rhs,
+        &mut work.r,
+        &mut work.z,
+        &mut work.p,
+        &mut work.ap,
+    ] {
         buf.clear();
         buf.resize(n, zero);
     }
@@ -93,14 +102,19 @@ pub fn solve<const D: usize>(
     for t in terms {
         t.add_rhs(&mut work.rhs);
     }
-    work.rhs.par_iter_mut().enumerate().for_each(|(i, b)| *b = v_star[i] * mass[i] + *b * dt);
+    work.rhs
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(i, b)| *b = v_star[i] * mass[i] + *b * dt);
     // Block-Jacobi preconditioner: (m_i I − Δt F_ii)^{-1}.
     for t in terms {
         t.add_diagonal(&mut work.inv_diag);
     }
     work.inv_diag.par_iter_mut().enumerate().for_each(|(i, d)| {
         let block = Matrix::<D>::identity() * mass[i] - *d * dt;
-        *d = block.try_inverse().unwrap_or_else(|| Matrix::<D>::identity() / mass[i]);
+        *d = block
+            .try_inverse()
+            .unwrap_or_else(|| Matrix::<D>::identity() / mass[i]);
     });
 
     let b_norm = dot(&work.rhs, &work.rhs).sqrt();
@@ -112,8 +126,17 @@ pub fn solve<const D: usize>(
         return stats;
     }
     apply(mass, dt, terms, v, &mut work.ap);
-    let CgWorkspace { rhs, r, z, p, ap, inv_diag } = work;
-    r.par_iter_mut().enumerate().for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
+    let CgWorkspace {
+        rhs,
+        r,
+        z,
+        p,
+        ap,
+        inv_diag,
+    } = work;
+    r.par_iter_mut()
+        .enumerate()
+        .for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
     let mut residual = dot(r, r).sqrt() / b_norm;
     stats.history.push(residual);
     if residual <= tolerance {
@@ -121,7 +144,9 @@ pub fn solve<const D: usize>(
         stats.converged = true;
         return stats;
     }
-    z.par_iter_mut().enumerate().for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
+    z.par_iter_mut()
+        .enumerate()
+        .for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
     p.copy_from_slice(z);
     let mut rz = dot(r, z);
     while stats.iterations < max_iterations {
@@ -131,8 +156,12 @@ pub fn solve<const D: usize>(
             break;
         }
         let alpha = rz / pap;
-        v.par_iter_mut().enumerate().for_each(|(i, vi)| *vi += p[i] * alpha);
-        r.par_iter_mut().enumerate().for_each(|(i, ri)| *ri -= ap[i] * alpha);
+        v.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, vi)| *vi += p[i] * alpha);
+        r.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, ri)| *ri -= ap[i] * alpha);
         stats.iterations += 1;
         residual = dot(r, r).sqrt() / b_norm;
         stats.history.push(residual);
@@ -140,11 +169,15 @@ pub fn solve<const D: usize>(
             stats.converged = true;
             break;
         }
-        z.par_iter_mut().enumerate().for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
+        z.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
         let rz_new = dot(r, z);
         let beta = rz_new / rz;
         rz = rz_new;
-        p.par_iter_mut().enumerate().for_each(|(i, pi)| *pi = z[i] + *pi * beta);
+        p.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, pi)| *pi = z[i] + *pi * beta);
     }
     stats.residual = residual;
     stats
@@ -187,7 +220,9 @@ mod tests {
     fn cg_solves_the_implicit_system_and_conserves_momentum() {
         let n = 50;
         let mass: Vec<Real> = (0..n).map(|i| 1.0 + (i % 3) as Real).collect();
-        let v_star: Vec<Vector<2>> = (0..n).map(|i| Vector::<2>::new((i as Real).sin(), (i as Real * 0.3).cos())).collect();
+        let v_star: Vec<Vector<2>> = (0..n)
+            .map(|i| Vector::<2>::new((i as Real).sin(), (i as Real * 0.3).cos()))
+            .collect();
         let term = Chain { k: 50.0 };
         let mut v = v_star.clone();
         let mut work = CgWorkspace::default();

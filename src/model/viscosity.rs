@@ -47,11 +47,17 @@ impl<'a, const D: usize> Viscosity<'a, D> {
                 let p = start + k;
                 let j = neighbors.index(p);
                 let x = position[i] - position[j];
-                let w = factor * mass[i] * mass[j] / (density[i] * density[j]) / (x.norm_squared() + eps);
+                let w = factor * mass[i] * mass[j]
+                    / (density[i] * density[j])
+                    / (x.norm_squared() + eps);
                 *g = neighbors.grad_w(p) * w;
             }
         });
-        Self { neighbors, position, pair }
+        Self {
+            neighbors,
+            position,
+            pair,
+        }
     }
 }
 
@@ -61,23 +67,29 @@ impl<const D: usize> VelocityTerm<D> for Viscosity<'_, D> {
     }
 
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
-        out[..self.position.len()].par_iter_mut().enumerate().for_each(|(i, o)| {
-            let mut f = Vector::<D>::zeros();
-            for p in self.neighbors.range(i) {
-                let j = self.neighbors.index(p);
-                let x = self.position[i] - self.position[j];
-                f += self.pair[p] * (v[i] - v[j]).dot(&x);
-            }
-            *o += f;
-        });
+        out[..self.position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, o)| {
+                let mut f = Vector::<D>::zeros();
+                for p in self.neighbors.range(i) {
+                    let j = self.neighbors.index(p);
+                    let x = self.position[i] - self.position[j];
+                    f += self.pair[p] * (v[i] - v[j]).dot(&x);
+                }
+                *o += f;
+            });
     }
 
     fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
-        diag[..self.position.len()].par_iter_mut().enumerate().for_each(|(i, d)| {
-            for p in self.neighbors.range(i) {
-                let x = self.position[i] - self.position[self.neighbors.index(p)];
-                *d += self.pair[p] * x.transpose();
-            }
-        });
+        diag[..self.position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, d)| {
+                for p in self.neighbors.range(i) {
+                    let x = self.position[i] - self.position[self.neighbors.index(p)];
+                    *d += self.pair[p] * x.transpose();
+                }
+            });
     }
 }

@@ -39,10 +39,12 @@ use crate::run::Observer;
 use crate::solver::{Simulation, StepStats};
 use anyhow::Context as _;
 use rerun::blueprint::{
-    Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TimeSeriesView,
-    Vertical,
+    Blueprint, BlueprintActivation, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs,
+    TimeSeriesView, Vertical,
 };
-use rerun::{Color, LineStrips2D, Points2D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars};
+use rerun::{
+    Color, LineStrips2D, Points2D, Points3D, RecordingStream, RecordingStreamBuilder, Scalars,
+};
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -146,7 +148,11 @@ impl CaseLayout {
         } else {
             format!("/{}", self.prefix)
         };
-        let origin = if base.is_empty() { "/".to_string() } else { base.clone() };
+        let origin = if base.is_empty() {
+            "/".to_string()
+        } else {
+            base.clone()
+        };
         let scene_contents = ["+ $origin/**", "- $origin/analysis/**"];
         let mut left: Vec<ContainerLike> = Vec::new();
         if self.dim == Some(3) {
@@ -249,7 +255,9 @@ impl Recorder {
         let builder = || RecordingStreamBuilder::new(app_id.clone());
         let flush_context = match target {
             RrdTarget::File(path) => format!("flushing the recording {}", path.display()),
-            RrdTarget::Connect(_) => "flushing the recording to the Rerun viewer (is it running?)".to_string(),
+            RrdTarget::Connect(_) => {
+                "flushing the recording to the Rerun viewer (is it running?)".to_string()
+            }
             RrdTarget::None => String::new(),
         };
         let stream = match target {
@@ -259,7 +267,11 @@ impl Recorder {
                     .save(path)
                     .with_context(|| format!("cannot create recording {}", path.display()))?,
             ),
-            RrdTarget::Connect(None) => Some(builder().connect_grpc().context("cannot connect to the Rerun viewer")?),
+            RrdTarget::Connect(None) => Some(
+                builder()
+                    .connect_grpc()
+                    .context("cannot connect to the Rerun viewer")?,
+            ),
             RrdTarget::Connect(Some(addr)) => {
                 let url = if addr.contains("://") {
                     addr.clone()
@@ -314,9 +326,20 @@ impl Recorder {
     /// case's `analysis` view (any units, ideally the same on both axes); elsewhere it is a scene-space overlay
     /// drawn over the particles (metres). Like the particles, y is negated on the way to the viewer, so the line
     /// appears y-up.
-    pub fn log_line(&self, path: &str, sim_time: f64, points: &[[f64; 2]], color: [u8; 3]) -> anyhow::Result<()> {
-        let Some(rec) = &self.stream else { return Ok(()) };
-        let strip: Vec<[f32; 2]> = points.iter().map(|p| [p[0] as f32, -(p[1] as f32)]).collect();
+    pub fn log_line(
+        &self,
+        path: &str,
+        sim_time: f64,
+        points: &[[f64; 2]],
+        color: [u8; 3],
+    ) -> anyhow::Result<()> {
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
+        let strip: Vec<[f32; 2]> = points
+            .iter()
+            .map(|p| [p[0] as f32, -(p[1] as f32)])
+            .collect();
         rec.reset_time();
         rec.set_duration_secs(SIM_TIME, sim_time);
         let entity = self.entity(path);
@@ -338,8 +361,16 @@ impl Recorder {
     }
 
     /// Logs one value of a scalar series at `prefix/path`, at `sim_time` and `step`.
-    pub fn log_scalar(&self, path: &str, sim_time: f64, step: u64, value: f64) -> anyhow::Result<()> {
-        let Some(rec) = &self.stream else { return Ok(()) };
+    pub fn log_scalar(
+        &self,
+        path: &str,
+        sim_time: f64,
+        step: u64,
+        value: f64,
+    ) -> anyhow::Result<()> {
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
         rec.set_duration_secs(SIM_TIME, sim_time);
         rec.set_time_sequence(STEP, step as i64);
         let entity = self.entity(path);
@@ -354,7 +385,9 @@ impl Recorder {
     /// Flushes everything and closes the stream; only then is an `.rrd` file complete (its footer written).
     /// Later calls do nothing; later logging is ignored.
     pub fn close(&mut self) -> anyhow::Result<()> {
-        let Some(rec) = self.stream.take() else { return Ok(()) };
+        let Some(rec) = self.stream.take() else {
+            return Ok(());
+        };
         let flushed = rec.flush_blocking();
         // Dropping the sink (even if a study still holds a clone of the stream) writes the footer.
         rec.disconnect();
@@ -364,7 +397,9 @@ impl Recorder {
 
     /// Applies `change` to the current case's layout and re-sends the blueprint if that changed anything.
     fn update_layout(&self, change: impl FnOnce(&mut CaseLayout)) -> anyhow::Result<()> {
-        let Some(rec) = &self.stream else { return Ok(()) };
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
         let mut cases = self.layout.lock().unwrap_or_else(|e| e.into_inner());
         let (index, is_new) = match cases.iter().position(|c| c.prefix == self.prefix) {
             Some(i) => (i, false),
@@ -395,7 +430,11 @@ impl Recorder {
     }
 
     /// Logs the fluid particles of `sim` at the current time.
-    fn log_fluid<const D: usize>(&self, rec: &RecordingStream, sim: &Simulation<D>) -> anyhow::Result<()> {
+    fn log_fluid<const D: usize>(
+        &self,
+        rec: &RecordingStream,
+        sim: &Simulation<D>,
+    ) -> anyhow::Result<()> {
         let fluid = sim.fluid();
         let rest = sim.settings().rest_density;
         let colors = fluid.density.iter().map(|&rho| {
@@ -437,9 +476,13 @@ fn log_points<const D: usize>(
         }
     } else {
         anyhow::ensure!(D == 3, "recordings support 2D and 3D scenes, not {D}D");
-        let points = Points3D::new(positions.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]))
-            .with_colors(colors)
-            .with_radii([radius]);
+        let points = Points3D::new(
+            positions
+                .iter()
+                .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]),
+        )
+        .with_colors(colors)
+        .with_radii([radius]);
         if is_static {
             rec.log_static(entity, &points)
         } else {
@@ -461,7 +504,9 @@ impl<const D: usize> Observer<D> for Recorder {
             return Ok(());
         }
         self.update_layout(|c| c.dim = Some(D))?;
-        let Some(rec) = &self.stream else { return Ok(()) };
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
         rec.set_duration_secs(SIM_TIME, sim.time());
         rec.set_time_sequence(STEP, sim.step_count() as i64);
         let r = sim.settings().particle_radius as f32;
@@ -503,7 +548,9 @@ impl<const D: usize> Observer<D> for Recorder {
         if stats.velocity.is_some() {
             self.update_layout(|c| c.cg = true)?;
         }
-        let Some(rec) = &self.stream else { return Ok(()) };
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
         rec.set_duration_secs(SIM_TIME, stats.time);
         rec.set_time_sequence(STEP, stats.step as i64);
         let scalar = |path: &str, value: f64| -> anyhow::Result<()> {
@@ -511,8 +558,14 @@ impl<const D: usize> Observer<D> for Recorder {
             rec.log(entity.as_str(), &Scalars::single(value))
                 .with_context(|| format!("logging {entity}"))
         };
-        scalar("solver/pressure/iterations", stats.pressure.iterations as f64)?;
-        scalar("solver/pressure/density_error", stats.pressure.density_error_avg)?;
+        scalar(
+            "solver/pressure/iterations",
+            stats.pressure.iterations as f64,
+        )?;
+        scalar(
+            "solver/pressure/density_error",
+            stats.pressure.density_error_avg,
+        )?;
         if let Some(cg) = &stats.velocity {
             scalar("solver/cg/iterations", cg.iterations as f64)?;
             scalar("solver/cg/residual", cg.residual)?;
@@ -523,7 +576,9 @@ impl<const D: usize> Observer<D> for Recorder {
         let t = stats.time + 0.5 * stats.dt;
         let due = match self.clock {
             None => true,
-            Some(c) => self.frame_interval <= 0.0 || t >= c.origin + c.next as Real * self.frame_interval,
+            Some(c) => {
+                self.frame_interval <= 0.0 || t >= c.origin + c.next as Real * self.frame_interval
+            }
         };
         if due {
             self.log_fluid(rec, sim)?;
@@ -544,7 +599,9 @@ impl<const D: usize> Observer<D> for Recorder {
 
     fn finish(&mut self, _sim: &Simulation<D>) -> anyhow::Result<()> {
         match &self.stream {
-            Some(rec) => rec.flush_blocking().with_context(|| self.flush_context.clone()),
+            Some(rec) => rec
+                .flush_blocking()
+                .with_context(|| self.flush_context.clone()),
             None => Ok(()),
         }
     }
@@ -576,7 +633,10 @@ mod tests {
         assert_eq!(rec.entity("fluid"), "fluid");
         rec.set_case("hydrostatic", 0.01);
         assert_eq!(rec.entity("fluid"), "hydrostatic/fluid");
-        assert_eq!(rec.entity("/solver/cg/residual"), "hydrostatic/solver/cg/residual");
+        assert_eq!(
+            rec.entity("/solver/cg/residual"),
+            "hydrostatic/solver/cg/residual"
+        );
         assert!(rec.stream().is_none());
     }
 
@@ -637,7 +697,9 @@ mod tests {
     #[test]
     fn in_memory_stream_receives_messages() {
         // The builder's memory sink, to check that frames and scalars reach the stream.
-        let (stream, storage) = RecordingStreamBuilder::new("porous_sph_test").memory().unwrap();
+        let (stream, storage) = RecordingStreamBuilder::new("porous_sph_test")
+            .memory()
+            .unwrap();
         let mut rec = Recorder::new("unused", &RrdTarget::None).unwrap();
         rec.stream = Some(stream);
         rec.set_case("", 0.0);

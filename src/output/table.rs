@@ -24,8 +24,8 @@ use crate::run::Observer;
 use crate::solver::{Simulation, StepStats};
 use anyhow::Context as _;
 use polars::prelude::{
-    ChunkFull, Column, CsvWriter, DataFrame, Float64Chunked, IntoColumn, ParquetReader, ParquetWriter, PolarsResult,
-    SerReader, SerWriter, StringChunked, UInt64Chunked,
+    ChunkFull, Column, CsvWriter, DataFrame, Float64Chunked, IntoColumn, ParquetReader,
+    ParquetWriter, PolarsResult, SerReader, SerWriter, StringChunked, UInt64Chunked,
 };
 use std::fs::File;
 use std::io::Write as _;
@@ -65,12 +65,14 @@ pub const PARTICLE_COLUMNS: [&str; 13] = [
 
 /// Writes `df` as CSV with a header to `path` (replacing it).
 pub fn write_csv(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {
-    let mut file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut file =
+        File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     CsvWriter::new(&mut file)
         .include_header(true)
         .finish(df)
         .with_context(|| format!("writing {}", path.display()))?;
-    file.flush().with_context(|| format!("writing {}", path.display()))
+    file.flush()
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Writes `df` as Parquet (zstd-compressed) to `path`, through a temporary file renamed into place so that
@@ -78,11 +80,13 @@ pub fn write_csv(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {
 pub fn write_parquet(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {
     let tmp = partial_path(path);
     let result = (|| -> anyhow::Result<()> {
-        let file = File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let file =
+            File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         ParquetWriter::new(file)
             .finish(df)
             .with_context(|| format!("writing {}", path.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -92,7 +96,10 @@ pub fn write_parquet(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {
 
 /// `name.partial` next to `path`.
 fn partial_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut name = path
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
     name.push(".partial");
     path.with_file_name(name)
 }
@@ -136,10 +143,10 @@ impl StepRows {
         self.density_error_avg.push(s.pressure.density_error_avg);
         self.density_error_max.push(s.pressure.density_error_max);
         self.pressure_converged.push(s.pressure.converged);
-        let (cg_iterations, cg_residual, cg_converged) = s
-            .velocity
-            .as_ref()
-            .map_or((0, 0.0, true), |cg| (cg.iterations as u32, cg.residual, cg.converged));
+        let (cg_iterations, cg_residual, cg_converged) =
+            s.velocity.as_ref().map_or((0, 0.0, true), |cg| {
+                (cg.iterations as u32, cg.residual, cg.converged)
+            });
         self.cg_iterations.push(cg_iterations);
         self.cg_residual.push(cg_residual);
         self.cg_converged.push(cg_converged);
@@ -195,7 +202,14 @@ struct ResidualRows {
 
 impl ResidualRows {
     /// Appends a history whose entry `k` was measured after `k + first_iteration` iterations.
-    fn push(&mut self, case: &str, step: u64, solver: &str, history: &[Real], first_iteration: u32) {
+    fn push(
+        &mut self,
+        case: &str,
+        step: u64,
+        solver: &str,
+        history: &[Real],
+        first_iteration: u32,
+    ) {
         for (k, &r) in history.iter().enumerate() {
             self.case.push(case.to_string());
             self.step.push(step);
@@ -300,11 +314,13 @@ impl TableWriter {
         ] {
             let path = dir.join(stale);
             if path.exists() {
-                std::fs::remove_file(&path).with_context(|| format!("cannot remove stale {}", path.display()))?;
+                std::fs::remove_file(&path)
+                    .with_context(|| format!("cannot remove stale {}", path.display()))?;
             }
         }
         let csv_path = dir.join("steps.csv");
-        let mut csv = File::create(&csv_path).with_context(|| format!("cannot create {}", csv_path.display()))?;
+        let mut csv = File::create(&csv_path)
+            .with_context(|| format!("cannot create {}", csv_path.display()))?;
         let steps = StepRows::default();
         CsvWriter::new(&mut csv)
             .include_header(true)
@@ -379,10 +395,17 @@ impl TableWriter {
             return Ok(());
         };
         let target = self.path("particles.parquet");
-        open.writer.finish().context("finishing particles.parquet")?;
+        open.writer
+            .finish()
+            .context("finishing particles.parquet")?;
         drop(open.writer);
-        std::fs::rename(&open.partial, &target)
-            .with_context(|| format!("cannot move {} to {}", open.partial.display(), target.display()))?;
+        std::fs::rename(&open.partial, &target).with_context(|| {
+            format!(
+                "cannot move {} to {}",
+                open.partial.display(),
+                target.display()
+            )
+        })?;
         self.particles_on_disk = true;
         Ok(())
     }
@@ -393,29 +416,39 @@ impl TableWriter {
         let mut df = particle_frame(&self.case, sim)?;
         if self.particles.is_none() {
             let partial = self.path("particles.parquet.partial");
-            let file = File::create(&partial).with_context(|| format!("cannot create {}", partial.display()))?;
+            let file = File::create(&partial)
+                .with_context(|| format!("cannot create {}", partial.display()))?;
             let mut writer = ParquetWriter::new(file)
                 .batched(df.schema())
                 .context("starting particles.parquet")?;
             if self.particles_on_disk {
                 let done = self.path("particles.parquet");
-                let file = File::open(&done).with_context(|| format!("cannot open {}", done.display()))?;
+                let file =
+                    File::open(&done).with_context(|| format!("cannot open {}", done.display()))?;
                 let mut earlier = ParquetReader::new(file)
                     .finish()
                     .with_context(|| format!("reading {}", done.display()))?;
                 earlier.align_chunks();
-                writer.write_batch(&earlier).context("copying earlier snapshots")?;
+                writer
+                    .write_batch(&earlier)
+                    .context("copying earlier snapshots")?;
             }
             self.particles = Some(OpenParticleFile { writer, partial });
         }
         df.align_chunks();
         let open = self.particles.as_mut().expect("opened above");
-        open.writer.write_batch(&df).context("writing a particle snapshot")
+        open.writer
+            .write_batch(&df)
+            .context("writing a particle snapshot")
     }
 
     /// Takes a snapshot if one is due at the end of a step of length `dt` (within half a step), or if the clock
     /// was reset.
-    fn snapshot_if_due<const D: usize>(&mut self, sim: &Simulation<D>, dt: Real) -> anyhow::Result<()> {
+    fn snapshot_if_due<const D: usize>(
+        &mut self,
+        sim: &Simulation<D>,
+        dt: Real,
+    ) -> anyhow::Result<()> {
         let Some(interval) = self.snapshot_interval else {
             return Ok(());
         };
@@ -445,7 +478,11 @@ impl Drop for TableWriter {
 
 impl<const D: usize> Observer<D> for TableWriter {
     fn start(&mut self, sim: &Simulation<D>) -> anyhow::Result<()> {
-        anyhow::ensure!(!self.closed, "the table writer of {} is closed", self.dir.display());
+        anyhow::ensure!(
+            !self.closed,
+            "the table writer of {} is closed",
+            self.dir.display()
+        );
         self.clock = None;
         self.snapshot_if_due(sim, 0.0)
     }
@@ -462,10 +499,16 @@ impl<const D: usize> Observer<D> for TableWriter {
             .n_threads(1)
             .finish(&mut row)
             .context("appending to steps.csv")?;
-        self.residuals
-            .push(&self.case, stats.step, "pressure", &stats.pressure.history, 1);
+        self.residuals.push(
+            &self.case,
+            stats.step,
+            "pressure",
+            &stats.pressure.history,
+            1,
+        );
         if let Some(cg) = &stats.velocity {
-            self.residuals.push(&self.case, stats.step, "cg", &cg.history, 0);
+            self.residuals
+                .push(&self.case, stats.step, "cg", &cg.history, 0);
         }
         self.snapshot_if_due(sim, stats.dt)
     }
@@ -495,7 +538,9 @@ mod tests {
     }
 
     fn read_parquet(path: &Path) -> DataFrame {
-        ParquetReader::new(File::open(path).unwrap()).finish().unwrap()
+        ParquetReader::new(File::open(path).unwrap())
+            .finish()
+            .unwrap()
     }
 
     fn csv_lines(dir: &Path) -> Vec<String> {
@@ -523,7 +568,8 @@ mod tests {
             Observer::<2>::start(&mut tables, &sim).unwrap();
             for _ in 0..n {
                 let stats = sim.step().unwrap();
-                residual_rows += stats.pressure.history.len() + stats.velocity.as_ref().map_or(0, |c| c.history.len());
+                residual_rows += stats.pressure.history.len()
+                    + stats.velocity.as_ref().map_or(0, |c| c.history.len());
                 tables.observe(&sim, &stats).unwrap();
                 steps += 1;
                 // Appended while running: header plus one line per step so far.
@@ -538,11 +584,19 @@ mod tests {
             assert!(lines.last().unwrap().starts_with(&format!("{case},{n},")));
             let df = read_parquet(&dir.join("steps.parquet"));
             assert_eq!(df.height(), steps);
-            let names: Vec<&str> = df.get_column_names().into_iter().map(|s| s.as_str()).collect();
+            let names: Vec<&str> = df
+                .get_column_names()
+                .into_iter()
+                .map(|s| s.as_str())
+                .collect();
             assert_eq!(names, STEP_COLUMNS);
             let res = read_parquet(&dir.join("residuals.parquet"));
             assert_eq!(res.height(), residual_rows);
-            let names: Vec<&str> = res.get_column_names().into_iter().map(|s| s.as_str()).collect();
+            let names: Vec<&str> = res
+                .get_column_names()
+                .into_iter()
+                .map(|s| s.as_str())
+                .collect();
             assert_eq!(names, RESIDUAL_COLUMNS);
             assert!(dir.join("particles.parquet").exists());
             assert!(!dir.join("particles.parquet.partial").exists());
@@ -559,18 +613,31 @@ mod tests {
             .unwrap();
         assert_eq!(df.height(), steps);
         assert_eq!(df.width(), STEP_COLUMNS.len());
-        let step: Vec<i64> = df.column("step").unwrap().i64().unwrap().into_no_null_iter().collect();
+        let step: Vec<i64> = df
+            .column("step")
+            .unwrap()
+            .i64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect();
         assert_eq!(step, vec![1, 2, 3, 4, 1, 2, 3]);
 
         // Snapshots: at the start of each case and then every 1 ms of simulated time.
         let p = read_parquet(&dir.join("particles.parquet"));
-        let names: Vec<&str> = p.get_column_names().into_iter().map(|s| s.as_str()).collect();
+        let names: Vec<&str> = p
+            .get_column_names()
+            .into_iter()
+            .map(|s| s.as_str())
+            .collect();
         assert_eq!(names, PARTICLE_COLUMNS);
         assert_eq!(p.height() % particles, 0);
         let cases = p.column("case").unwrap().str().unwrap();
         let first = cases.iter().filter(|c| *c == Some("first")).count();
         let second = cases.iter().filter(|c| *c == Some("second")).count();
-        assert!(first >= particles && second >= particles, "{first} {second}");
+        assert!(
+            first >= particles && second >= particles,
+            "{first} {second}"
+        );
         let z = p.column("z").unwrap().f64().unwrap();
         assert!(z.into_no_null_iter().all(|v| v == 0.0));
         std::fs::remove_dir_all(&dir).ok();

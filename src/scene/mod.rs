@@ -16,7 +16,9 @@
 mod sampling;
 mod validate;
 
-pub use sampling::{sample_boundaries, sample_fluid, FluidSample, BOUNDARY_LAYERS};
+pub use sampling::{
+    lattice_volume, sample_boundaries, sample_fluid, wall_offset, FluidSample, BOUNDARY_LAYERS,
+};
 
 use crate::math::Real;
 use serde::{Deserialize, Serialize};
@@ -48,7 +50,10 @@ pub enum SceneError {
 
 impl SceneError {
     pub(crate) fn invalid(field: impl Into<String>, message: impl Into<String>) -> Self {
-        SceneError::Invalid { field: field.into(), message: message.into() }
+        SceneError::Invalid {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 }
 
@@ -126,7 +131,10 @@ pub struct FluidMaterial {
 
 impl Default for FluidMaterial {
     fn default() -> Self {
-        Self { rest_density: 1000.0, viscosity: 0.01 }
+        Self {
+            rest_density: 1000.0,
+            viscosity: 0.01,
+        }
     }
 }
 
@@ -146,7 +154,12 @@ pub struct PressureSolverSettings {
 
 impl Default for PressureSolverSettings {
     fn default() -> Self {
-        Self { tolerance: 5e-4, min_iterations: 2, max_iterations: 100, omega: 0.5 }
+        Self {
+            tolerance: 5e-4,
+            min_iterations: 2,
+            max_iterations: 100,
+            omega: 0.5,
+        }
     }
 }
 
@@ -162,7 +175,10 @@ pub struct VelocitySolverSettings {
 
 impl Default for VelocitySolverSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-4, max_iterations: 100 }
+        Self {
+            tolerance: 1e-4,
+            max_iterations: 100,
+        }
     }
 }
 
@@ -233,7 +249,10 @@ pub struct OutputSettings {
 
 impl Default for OutputSettings {
     fn default() -> Self {
-        Self { frame_interval: 1.0 / 60.0, snapshot_interval: Some(0.1) }
+        Self {
+            frame_interval: 1.0 / 60.0,
+            snapshot_interval: Some(0.1),
+        }
     }
 }
 
@@ -247,8 +266,10 @@ impl Scene {
 
     /// Reads, parses and validates a scene file.
     pub fn from_file(path: &Path) -> Result<Self, SceneError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| SceneError::Io { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
         Self::from_json(&text)
     }
 

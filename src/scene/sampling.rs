@@ -1,10 +1,22 @@
 //! Sampling of scene shapes into particles.
 //!
-//! Fluid blocks and walls share one lattice of spacing `s = 2r`, offset by `r` from the shape's faces, so a wall
-//! continues the fluid lattice across the interface. Walls are [`BOUNDARY_LAYERS`] layers thick: a fluid particle
-//! touching a wall (centre `r` from the face) then has boundary samples across its whole support `H = 4r`.
+//! Fluid blocks and walls share one lattice of spacing `s = 2r`, offset by `r` from the shape's faces. Walls are
+//! [`BOUNDARY_LAYERS`] layers thick: a fluid particle touching a wall (centre `r` from the face) then has boundary
+//! samples across its whole support `H = 4r`.
+//!
+//! **Rest state.** A simulation should start at rest density, or the pressure solve turns the initial density
+//! error into a velocity spike in the first step (about 1 m/s at r = 5 mm for a 3 % error). Two choices make the
+//! sampled state consistent with the discretisation:
+//! - the fluid particle volume is `V_f = 1 / Σ_lattice W` ([`lattice_volume`]): `(2r)^D` times 0.99914 in 2D and
+//!   1.00003 in 3D, so that the interior of a block is exactly at `ρ_f⁰`;
+//! - Akinci volumes `V_b = 1/Σ_b' W_bb'` over-weight the wall layer next to the fluid (its sum misses the fluid
+//!   side), which puts a fluid particle touching a lattice-continuation wall 3.1 % (2D) / 2.6 % (3D) above rest
+//!   density. The wall layers are therefore moved outwards by the offset δ at which a particle touching a flat wall
+//!   is at rest density ([`wall_offset`], δ ≈ 0.1 r, found by bisection for the kernel at hand). The walls' faces
+//!   move by δ; this is the gap the fluid would settle to anyway.
 
 use super::{Boundary, Scene};
+use crate::kernel::CubicSpline;
 use crate::math::{Real, Vector};
 
 /// Layers of boundary particles behind every wall face.
@@ -22,8 +34,10 @@ pub struct FluidSample<const D: usize> {
 /// Calls `f` for every lattice point `lo + r + k·2r` with all components `≤ hi − r` (within rounding).
 fn lattice<const D: usize>(lo: &[Real], hi: &[Real], r: Real, mut f: impl FnMut(Vector<D>)) {
     let s = 2.0 * r;
-    let counts: Vec<i64> = (0..D).map(|d| (((hi[d] - lo[d]) / s) + 1e-6).floor().max(0.0) as i64).collect();
-    if counts.iter().any(|&n| n == 0) {
+    let counts: Vec<i64> = (0..D)
+        .map(|d| (((hi[d] - lo[d]) / s) + 1e-6).floor().max(0.0) as i64)
+        .collect();
+    if counts.contains(&0) {
         return;
     }
     let mut k = vec![0i64; D];
@@ -44,11 +58,90 @@ fn lattice<const D: usize>(lo: &[Real], hi: &[Real], r: Real, mut f: impl FnMut(
     }
 }
 
+/// Calls `f` for every point `offset + k·s` of a lattice patch of `2n + 1` points per axis (the last axis from
+/// `last.0` to `last.1` points).
+fn patch<const D: usize>(
+    s: Real,
+    n: i64,
+    last: (i64, i64),
+    offset: Real,
+    mut f: impl FnMut(Vector<D>),
+) {
+    let mut k = vec![-n; D];
+    k[D - 1] = last.0;
+    loop {
+        let mut x = Vector::<D>::from_fn(|d, _| k[d] as Real * s);
+        x[D - 1] += offset;
+        f(x);
+        let mut d = 0;
+        loop {
+            k[d] += 1;
+            let hi = if d == D - 1 { last.1 } else { n };
+            if k[d] <= hi {
+                break;
+            }
+            k[d] = if d == D - 1 { last.0 } else { -n };
+            d += 1;
+            if d == D {
+                return;
+            }
+        }
+    }
+}
+
+/// Fluid particle volume `1 / Σ_lattice W`: the volume at which a particle inside a block of the sampling lattice
+/// (spacing `2r`) has exactly the rest density.
+pub fn lattice_volume<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
+    let mut sum = 0.0;
+    patch::<D>(2.0 * r, 3, (-3, 3), 0.0, |x| sum += kernel.w(&x));
+    1.0 / sum
+}
+
+/// The outward offset of the wall layers at which a fluid particle touching a flat wall, with fluid volumes
+/// [`lattice_volume`] and Akinci boundary volumes, has exactly the rest density (see the module docs).
+pub fn wall_offset<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
+    let s = 2.0 * r;
+    let v_f = lattice_volume(kernel, r);
+    // The probe particle sits at the origin, a distance r above the wall face at −r; the fluid fills the layers
+    // at 0, s, 2s, …; the wall layers lie at −s − δ, −2s − δ.
+    let mut fluid = 0.0;
+    patch::<D>(s, 3, (0, 3), 0.0, |x| fluid += v_f * kernel.w(&x));
+    let density_at = |delta: Real| {
+        let mut wall = Vec::new();
+        patch::<D>(s, 5, (-(BOUNDARY_LAYERS as i64), -1), -delta, |x| {
+            wall.push(x)
+        });
+        let mut sum = fluid;
+        for b in wall.iter().filter(|b| b.norm() < kernel.support()) {
+            let sigma: Real = wall.iter().map(|c| kernel.w(&(b - c))).sum();
+            sum += kernel.w(b) / sigma;
+        }
+        sum
+    };
+    let (mut lo, mut hi) = (0.0, r);
+    if density_at(lo) <= 1.0 {
+        return 0.0;
+    }
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if density_at(mid) > 1.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Fluid particles of all blocks, in block order.
 pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
     let mut out = FluidSample::default();
     for b in &scene.fluid_blocks {
-        let v = b.velocity.as_deref().map(Vector::<D>::from_column_slice).unwrap_or_else(Vector::<D>::zeros);
+        let v = b
+            .velocity
+            .as_deref()
+            .map(Vector::<D>::from_column_slice)
+            .unwrap_or_else(Vector::<D>::zeros);
         lattice::<D>(&b.min, &b.max, scene.particle_radius, |x| {
             out.position.push(x);
             out.velocity.push(v);
@@ -57,8 +150,9 @@ pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
     out
 }
 
-/// Boundary sample positions of all walls (volumes are computed by the solver, Akinci et al. 2012).
-pub fn sample_boundaries<const D: usize>(scene: &Scene) -> Vec<Vector<D>> {
+/// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`]);
+/// volumes are computed by the solver (Akinci et al. 2012).
+pub fn sample_boundaries<const D: usize>(scene: &Scene, offset: Real) -> Vec<Vector<D>> {
     let r = scene.particle_radius;
     let thickness = BOUNDARY_LAYERS as Real * 2.0 * r;
     let mut out = Vec::new();
@@ -71,16 +165,30 @@ pub fn sample_boundaries<const D: usize>(scene: &Scene) -> Vec<Vector<D>> {
                 if t.open_top {
                     hi[D - 1] = t.max[D - 1];
                 }
-                lattice::<D>(&lo, &hi, r, |x| {
+                lattice::<D>(&lo, &hi, r, |mut x| {
                     if (0..D).any(|d| x[d] < t.min[d] || x[d] > t.max[d]) {
+                        for d in 0..D {
+                            if x[d] < t.min[d] {
+                                x[d] -= offset;
+                            } else if x[d] > t.max[d] {
+                                x[d] += offset;
+                            }
+                        }
                         out.push(x);
                     }
                 });
             }
             Boundary::Box(b) => {
                 // A shell of the given thickness inside the obstacle (its core never touches fluid).
-                lattice::<D>(&b.min, &b.max, r, |x| {
+                lattice::<D>(&b.min, &b.max, r, |mut x| {
                     if (0..D).any(|d| x[d] - b.min[d] < thickness || b.max[d] - x[d] < thickness) {
+                        for d in 0..D {
+                            if x[d] - b.min[d] < thickness {
+                                x[d] += offset;
+                            } else if b.max[d] - x[d] < thickness {
+                                x[d] -= offset;
+                            }
+                        }
                         out.push(x);
                     }
                 });
@@ -88,4 +196,26 @@ pub fn sample_boundaries<const D: usize>(scene: &Scene) -> Vec<Vector<D>> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lattice_volume_and_wall_offset_match_the_flat_wall_calculation() {
+        // Independent figures from a direct lattice calculation (2D: lattice sum 1.00086, 3D: 0.99997; a wall at
+        // the lattice position gives 1.0309 / 1.0263 and crosses rest density near δ = 0.1 r).
+        let r = 0.01;
+        let k2 = CubicSpline::<2>::for_particle_radius(r);
+        let k3 = CubicSpline::<3>::for_particle_radius(r);
+        assert!((lattice_volume(&k2, r) / (2.0 * r).powi(2) - 1.0 / 1.000862).abs() < 1e-5);
+        assert!((lattice_volume(&k3, r) / (2.0 * r).powi(3) - 1.0 / 0.999972).abs() < 1e-5);
+        for (delta, what) in [(wall_offset(&k2, r), "2D"), (wall_offset(&k3, r), "3D")] {
+            assert!(
+                delta > 0.08 * r && delta < 0.12 * r,
+                "{what}: offset {delta}"
+            );
+        }
+    }
 }

@@ -10,7 +10,10 @@ fn positive(field: &str, v: Real) -> Result<(), SceneError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must be a finite number > 0 (got {v})")))
+        Err(SceneError::invalid(
+            field,
+            format!("must be a finite number > 0 (got {v})"),
+        ))
     }
 }
 
@@ -18,22 +21,37 @@ fn in_range(field: &str, v: Real, lo: Real, hi: Real, what: &str) -> Result<(), 
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(SceneError::invalid(field, format!("must be {what} (got {v})")))
+        Err(SceneError::invalid(
+            field,
+            format!("must be {what} (got {v})"),
+        ))
     }
 }
 
 fn vector(field: &str, v: &[Real], dim: usize) -> Result<(), SceneError> {
     if v.len() != dim {
-        return Err(SceneError::invalid(field, format!("must have {dim} components (dim = {dim}), got {}", v.len())));
+        return Err(SceneError::invalid(
+            field,
+            format!("must have {dim} components (dim = {dim}), got {}", v.len()),
+        ));
     }
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(SceneError::invalid(field, format!("components must be finite (got {x})")));
+        return Err(SceneError::invalid(
+            field,
+            format!("components must be finite (got {x})"),
+        ));
     }
     Ok(())
 }
 
 /// Checks `min < max` componentwise with room for at least one particle spacing.
-fn box_corners(field: &str, min: &[Real], max: &[Real], dim: usize, spacing: Real) -> Result<(), SceneError> {
+fn box_corners(
+    field: &str,
+    min: &[Real],
+    max: &[Real],
+    dim: usize,
+    spacing: Real,
+) -> Result<(), SceneError> {
     vector(&format!("{field}.min"), min, dim)?;
     vector(&format!("{field}.max"), max, dim)?;
     for d in 0..dim {
@@ -60,7 +78,10 @@ fn overlaps(min: &[Real], max: &[Real], other_min: &[Real], other_max: &[Real], 
 
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     if s.dim != 2 && s.dim != 3 {
-        return Err(SceneError::invalid("dim", format!("must be 2 or 3 (got {})", s.dim)));
+        return Err(SceneError::invalid(
+            "dim",
+            format!("must be 2 or 3 (got {})", s.dim),
+        ));
     }
     let dim = s.dim;
     positive("particle_radius", s.particle_radius)?;
@@ -75,22 +96,47 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             positive("time_step.fixed", *dt)?;
             in_range("time_step.fixed", *dt, 0.0, 1.0, "in (0, 1] seconds")?;
         }
-        TimeStep::Cfl { number, min_dt, max_dt } => {
+        TimeStep::Cfl {
+            number,
+            min_dt,
+            max_dt,
+        } => {
             positive("time_step.cfl.number", *number)?;
             in_range("time_step.cfl.number", *number, 0.0, 1.0, "in (0, 1]")?;
             positive("time_step.cfl.min_dt", *min_dt)?;
             positive("time_step.cfl.max_dt", *max_dt)?;
-            in_range("time_step.cfl.max_dt", *max_dt, *min_dt, 1.0, &format!("in [min_dt = {min_dt}, 1] seconds"))?;
+            in_range(
+                "time_step.cfl.max_dt",
+                *max_dt,
+                *min_dt,
+                1.0,
+                &format!("in [min_dt = {min_dt}, 1] seconds"),
+            )?;
         }
     }
     positive("fluid.rest_density", s.fluid.rest_density)?;
-    in_range("fluid.viscosity", s.fluid.viscosity, 0.0, 1e6, "in [0, 1e6] Pa·s")?;
+    in_range(
+        "fluid.viscosity",
+        s.fluid.viscosity,
+        0.0,
+        1e6,
+        "in [0, 1e6] Pa·s",
+    )?;
     let p = &s.pressure_solver;
-    in_range("pressure_solver.tolerance", p.tolerance, 1e-9, 0.1, "in [1e-9, 0.1] (a relative density error)")?;
+    in_range(
+        "pressure_solver.tolerance",
+        p.tolerance,
+        1e-9,
+        0.1,
+        "in [1e-9, 0.1] (a relative density error)",
+    )?;
     if p.min_iterations < 1 || p.min_iterations > p.max_iterations {
         return Err(SceneError::invalid(
             "pressure_solver.min_iterations",
-            format!("must be in [1, max_iterations = {}] (got {})", p.max_iterations, p.min_iterations),
+            format!(
+                "must be in [1, max_iterations = {}] (got {})",
+                p.max_iterations, p.min_iterations
+            ),
         ));
     }
     if p.max_iterations > 100_000 {
@@ -101,7 +147,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     in_range("pressure_solver.omega", p.omega, 1e-3, 1.0, "in [0.001, 1]")?;
     let v = &s.velocity_solver;
-    in_range("velocity_solver.tolerance", v.tolerance, 1e-14, 0.1, "in [1e-14, 0.1]")?;
+    in_range(
+        "velocity_solver.tolerance",
+        v.tolerance,
+        1e-14,
+        0.1,
+        "in [1e-14, 0.1]",
+    )?;
     if v.max_iterations < 1 || v.max_iterations > 100_000 {
         return Err(SceneError::invalid(
             "velocity_solver.max_iterations",
@@ -125,14 +177,21 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         };
         box_corners(&field, min, max, dim, spacing)?;
         let wall = 2.0 * super::BOUNDARY_LAYERS as Real * spacing;
-        let cells: f64 = (0..dim).map(|d| (max[d] - min[d] + wall) / spacing + 1.0).product();
-        let interior: f64 = (0..dim).map(|d| ((max[d] - min[d]) / spacing - 1.0).max(0.0)).product();
+        let cells: f64 = (0..dim)
+            .map(|d| (max[d] - min[d] + wall) / spacing + 1.0)
+            .product();
+        let interior: f64 = (0..dim)
+            .map(|d| ((max[d] - min[d]) / spacing - 1.0).max(0.0))
+            .product();
         particle_estimate += cells - interior;
     }
 
     // Fluid.
     if s.fluid_blocks.is_empty() {
-        return Err(SceneError::invalid("fluid_blocks", "the scene has no fluid: give at least one block"));
+        return Err(SceneError::invalid(
+            "fluid_blocks",
+            "the scene has no fluid: give at least one block",
+        ));
     }
     let tol = 1e-9 * spacing.max(1.0);
     for (k, b) in s.fluid_blocks.iter().enumerate() {
@@ -141,13 +200,25 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         if let Some(v) = &b.velocity {
             vector(&format!("{field}.velocity"), v, dim)?;
         }
-        particle_estimate += (0..dim).map(|d| (b.max[d] - b.min[d]) / spacing).product::<f64>();
+        particle_estimate += (0..dim)
+            .map(|d| (b.max[d] - b.min[d]) / spacing)
+            .product::<f64>();
         let tanks: Vec<_> = s
             .boundaries
             .iter()
-            .filter_map(|b| if let Boundary::Tank(t) = b { Some(t) } else { None })
+            .filter_map(|b| {
+                if let Boundary::Tank(t) = b {
+                    Some(t)
+                } else {
+                    None
+                }
+            })
             .collect();
-        if !tanks.is_empty() && !tanks.iter().any(|t| inside(&b.min, &b.max, &t.min, &t.max, tol)) {
+        if !tanks.is_empty()
+            && !tanks
+                .iter()
+                .any(|t| inside(&b.min, &b.max, &t.min, &t.max, tol))
+        {
             return Err(SceneError::invalid(
                 field,
                 format!(
@@ -161,7 +232,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 if overlaps(&b.min, &b.max, &o.min, &o.max, tol) {
                     return Err(SceneError::invalid(
                         field,
-                        format!("overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})", o.min, o.max),
+                        format!(
+                            "overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})",
+                            o.min, o.max
+                        ),
                     ));
                 }
             }

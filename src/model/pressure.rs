@@ -1,28 +1,22 @@
 //! Implicit incompressible SPH (Ihmsen et al. 2014): the pressure Poisson equation of Eq. 5,
 //! `Δt² ∇²p = ρ⁰ − ρ*`, solved with relaxed Jacobi and pressure clamped at zero (only compression acts).
 //!
-//! **Walls are part of the pressure system.** Each wall sample `b` is a particle of mass `m_b = ρ⁰ V_b` (Akinci
-//! volume) and density `ρ⁰` that never moves, with its own unknown pressure `p_b ≥ 0` and its own row: the fluid
-//! may not change the wall's density (impermeability, `Dρ_b/Dt = 0`). The fluid feels the wall through the same
-//! symmetric pair force as another fluid particle. Written in the pressure-acceleration form:
+//! Written in the pressure-acceleration form (as SPlisHSPlasH does): each iteration computes
 //! ```text
-//! a_i  = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − Σ_b m_b (p_i/ρ_i² + p_b/ρ⁰²) ∇W_ib
-//! Ap_i = Δt² [ Σ_j m_j (a_i − a_j)·∇W_ij + Σ_b m_b a_i·∇W_ib ]        (fluid density change the pressures cause)
-//! Ap_b = −Δt² Σ_i m_i a_i·∇W_bi                                        (wall density change, a_b = 0)
-//! p ← max(0, p + ω (s − Ap) / a_diag)
+//! a_i  = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − Σ_b ρ⁰ V_b (p_i/ρ_i²) ∇W_ib
+//! Ap_i = Δt² [ Σ_j m_j (a_i − a_j)·∇W_ij + Σ_b ρ⁰ V_b a_i·∇W_ib ]          (density change the pressures cause)
+//! p_i ← max(0, p_i + ω (ρ⁰ − ρ*_i − Ap_i) / a_ii)
 //! ```
-//! with sources `s_i = ρ⁰ − ρ_i − Δt [Σ_j m_j v*_ij·∇W_ij + Σ_b m_b v*_i·∇W_ib]` and `s_b = Δt Σ_i m_i v*_i·∇W_bi`,
-//! and diagonals `a_ii = −(Δt²/ρ_i²)(‖g_i‖² + m_i Σ_j m_j ‖∇W_ij‖²)` (`g_i = Σ_j m_j ∇W_ij + Σ_b m_b ∇W_ib`),
-//! `a_bb = −(Δt² m_b/ρ⁰²) Σ_i m_i ‖∇W_bi‖²`.
+//! with `ρ*_i = ρ_i + Δt [Σ_j m_j v*_ij·∇W_ij + Σ_b ρ⁰ V_b v*_i·∇W_ib]` and the diagonal
+//! `a_ii = −(Δt²/ρ_i²) (‖g_f + g_b‖² + m_i Σ_j m_j ‖∇W_ij‖²)`, `g_f = Σ_j m_j ∇W_ij`, `g_b = ρ⁰ Σ_b V_b ∇W_ib`.
 //!
-//! Why: with the wall pressure a sample of its own, a uniform pressure exerts no net force on a fluid particle next
-//! to a wall (the neighbourhood looks like fluid to it), so the hydrostatic state is a discrete equilibrium; and the
-//! pressure gradient is the negative adjoint of the divergence, walls included, so the pressure does no work on
-//! the flow the solve makes incompressible. The two common shortcuts each break one of these (measured here):
-//! mirroring `p_b = p_i` with factor 1 (Akinci 2012, SPlisHSPlasH) pushes wall-adjacent fluid into the wall with
-//! `p/ρ ‖g‖` at uniform pressure (about 10 g at the bottom of a 0.3 m column), and factor 2 is not adjoint and
-//! pumps energy into a resting column. All pair forces are antisymmetric, so momentum is conserved (the walls take
-//! the reaction).
+//! **Boundary pressure term: factor 1** (Akinci et al. 2012, as in SPlisHSPlasH). With it the discrete pressure
+//! gradient is the negative adjoint of the discrete divergence (boundary included), so the pressure does no work
+//! on a velocity field the solve made divergence-free: the projection cannot inject energy. Pressure mirroring
+//! with factor 2 gives the right wall force at uniform pressure but breaks that adjointness; measured here, it
+//! pumps energy into a resting column (kinetic energy growing without bound), and doubling the boundary term of
+//! the divergence as well (a mirror-velocity reading) grew it too. The pair force between fluid particles is
+//! symmetric, so pressure conserves momentum within the fluid.
 
 use crate::math::{max_deterministic, sum_deterministic, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -34,15 +28,13 @@ use rayon::prelude::*;
 pub struct PressureStats {
     /// Jacobi iterations.
     pub iterations: usize,
-    /// Average predicted relative density error of the fluid after the last iteration.
+    /// Average predicted relative density error after the last iteration.
     pub density_error_avg: Real,
-    /// Largest predicted relative compression of any fluid particle after the last iteration.
+    /// Largest predicted relative compression of any particle after the last iteration.
     pub density_error_max: Real,
-    /// Average relative density change of the active wall samples (the impermeability residual).
-    pub wall_error_avg: Real,
-    /// Whether the fluid and wall errors both reached the tolerance.
+    /// Whether the average error reached the tolerance.
     pub converged: bool,
-    /// Average fluid error after each iteration.
+    /// Average error after each iteration.
     pub history: Vec<Real>,
 }
 
@@ -55,42 +47,35 @@ pub struct PressureWorkspace<const D: usize> {
     error: Vec<Real>,
     p_over_rho2: Vec<Real>,
     boundary_grad: Vec<Vector<D>>,
-    wall_source: Vec<Real>,
-    wall_diagonal: Vec<Real>,
-    wall_error: Vec<Real>,
 }
 
-/// Fluid and wall state the pressure solve reads.
+/// Fluid state the pressure solve reads.
 pub struct FluidView<'a, const D: usize> {
-    /// Fluid masses.
+    /// Masses.
     pub mass: &'a [Real],
-    /// Fluid densities of this step (Eq. 1).
+    /// Densities of this step (Eq. 1).
     pub density: &'a [Real],
-    /// Fluid velocities after all non-pressure forces, `v*`.
+    /// Velocities after all non-pressure forces, `v*`.
     pub velocity: &'a [Vector<D>],
     /// Fluid–fluid neighbours with cached kernel values.
     pub fluid: &'a NeighborList<D>,
-    /// Fluid–wall neighbours with cached kernel values.
+    /// Fluid–boundary neighbours with cached kernel values.
     pub boundary: &'a NeighborList<D>,
-    /// Wall–fluid neighbours with cached kernel values.
-    pub boundary_fluid: &'a NeighborList<D>,
-    /// Akinci wall volumes.
+    /// Akinci boundary volumes.
     pub boundary_volume: &'a [Real],
     /// `ρ_f⁰`.
     pub rest_density: Real,
 }
 
 impl<const D: usize> FluidView<'_, D> {
-    /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and wall pressures `wall_p`, with
-    /// `boundary_grad_i = Σ_b m_b ∇W_ib` precomputed for the step.
+    /// Pressure accelerations `a_i` of Eq. 5's discretisation for the pressures behind `p_over_rho2 = p/ρ²`,
+    /// with `boundary_grad_i = ρ⁰ Σ_b V_b ∇W_ib` precomputed for the step.
     fn accelerations(
         &self,
         p_over_rho2: &[Real],
-        wall_p: &[Real],
         boundary_grad: &[Vector<D>],
         out: &mut [Vector<D>],
     ) {
-        let inv_rho0_2 = 1.0 / (self.rest_density * self.rest_density);
         out.par_iter_mut().enumerate().for_each(|(i, a)| {
             let pi = p_over_rho2[i];
             let mut acc = boundary_grad[i] * (-pi);
@@ -98,32 +83,21 @@ impl<const D: usize> FluidView<'_, D> {
                 let j = self.fluid.index(k);
                 acc -= self.fluid.grad_w(k) * (self.mass[j] * (pi + p_over_rho2[j]));
             }
-            for k in self.boundary.range(i) {
-                let b = self.boundary.index(k);
-                let pb = wall_p[b];
-                if pb > 0.0 {
-                    acc -= self.boundary.grad_w(k)
-                        * (self.rest_density * self.boundary_volume[b] * pb * inv_rho0_2);
-                }
-            }
             *a = acc;
         });
     }
 }
 
-/// Solves for the fluid pressures `p` and wall pressures `wall_p` (warm starts on entry) and writes the fluid's
-/// pressure accelerations into `accel_out`.
+/// Solves for the pressures `p` (warm start on entry) and writes the pressure accelerations into `accel_out`.
 pub fn solve<const D: usize>(
     fluid: &FluidView<'_, D>,
     dt: Real,
     settings: &PressureSolverSettings,
     work: &mut PressureWorkspace<D>,
     p: &mut [Real],
-    wall_p: &mut [Real],
     accel_out: &mut [Vector<D>],
 ) -> PressureStats {
     let n = p.len();
-    let nb = wall_p.len();
     let rho0 = fluid.rest_density;
     work.source.resize(n, 0.0);
     work.diagonal.resize(n, 0.0);
@@ -131,19 +105,16 @@ pub fn solve<const D: usize>(
     work.error.resize(n, 0.0);
     work.p_over_rho2.resize(n, 0.0);
     work.boundary_grad.resize(n, Vector::<D>::zeros());
-    work.wall_source.resize(nb, 0.0);
-    work.wall_diagonal.resize(nb, 0.0);
-    work.wall_error.resize(nb, 0.0);
     let dt2 = dt * dt;
-    let v = fluid.velocity;
 
-    // Fluid rows: source ρ⁰ − ρ*, diagonal a_ii and g_b = Σ_b m_b ∇W_ib.
+    // Source term ρ⁰ − ρ*, diagonal a_ii and the boundary gradient sum ρ⁰ Σ_b V_b ∇W_ib.
     work.source
         .par_iter_mut()
         .zip(work.diagonal.par_iter_mut())
         .zip(work.boundary_grad.par_iter_mut())
         .enumerate()
         .for_each(|(i, ((s, a_ii), bg))| {
+            let v = &fluid.velocity;
             let mut div = 0.0;
             let mut g = Vector::<D>::zeros();
             let mut g2 = 0.0;
@@ -165,43 +136,16 @@ pub fn solve<const D: usize>(
             *s = rho0 - (rho + dt * div);
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
         });
-    // Wall rows: source −Δt Dρ_b/Dt and diagonal a_bb.
-    let bf = fluid.boundary_fluid;
-    work.wall_source
-        .par_iter_mut()
-        .zip(work.wall_diagonal.par_iter_mut())
-        .enumerate()
-        .for_each(|(b, (s, a_bb))| {
-            let mut div = 0.0;
-            let mut g2 = 0.0;
-            for k in bf.range(b) {
-                let i = bf.index(k);
-                div -= fluid.mass[i] * v[i].dot(bf.grad_w(k));
-                g2 += fluid.mass[i] * bf.grad_w(k).norm_squared();
-            }
-            *s = -dt * div;
-            *a_bb = -dt2 * fluid.boundary_volume[b] / rho0 * g2;
-        });
 
     let mut stats = PressureStats::default();
     let min_diag = 1e-12 * dt2 / rho0;
     let density = fluid.density;
-    let active_walls = work
-        .wall_diagonal
-        .iter()
-        .filter(|d| d.abs() > min_diag)
-        .count();
     loop {
         work.p_over_rho2
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-        fluid.accelerations(
-            &work.p_over_rho2,
-            wall_p,
-            &work.boundary_grad,
-            &mut work.accel,
-        );
+        fluid.accelerations(&work.p_over_rho2, &work.boundary_grad, &mut work.accel);
         let accel = &work.accel;
         let (source, diagonal, boundary_grad) = (&work.source, &work.diagonal, &work.boundary_grad);
         p.par_iter_mut()
@@ -224,38 +168,12 @@ pub fn solve<const D: usize>(
                     0.0
                 };
             });
-        let (wall_source, wall_diagonal) = (&work.wall_source, &work.wall_diagonal);
-        wall_p
-            .par_iter_mut()
-            .zip(work.wall_error.par_iter_mut())
-            .enumerate()
-            .for_each(|(b, (pb, err))| {
-                if wall_diagonal[b].abs() <= min_diag {
-                    *pb = 0.0;
-                    *err = 0.0;
-                    return;
-                }
-                let mut ap = 0.0;
-                for k in bf.range(b) {
-                    ap -= fluid.mass[bf.index(k)] * accel[bf.index(k)].dot(bf.grad_w(k));
-                }
-                ap *= dt2;
-                let e = (ap - wall_source[b]) / rho0;
-                *err = if *pb > 0.0 { e } else { e.max(0.0) };
-                *pb = (*pb + settings.omega * (wall_source[b] - ap) / wall_diagonal[b]).max(0.0);
-            });
         stats.iterations += 1;
         let error = &work.error;
         let avg = sum_deterministic(n, |i| error[i].abs()) / n.max(1) as Real;
-        let wall_error = &work.wall_error;
-        let wall_avg = sum_deterministic(nb, |b| wall_error[b].abs()) / active_walls.max(1) as Real;
         stats.history.push(avg);
         stats.density_error_avg = avg;
-        stats.wall_error_avg = wall_avg;
-        if stats.iterations >= settings.min_iterations
-            && avg <= settings.tolerance
-            && wall_avg <= settings.tolerance
-        {
+        if stats.iterations >= settings.min_iterations && avg <= settings.tolerance {
             stats.converged = true;
             break;
         }
@@ -268,6 +186,6 @@ pub fn solve<const D: usize>(
         .par_iter_mut()
         .enumerate()
         .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-    fluid.accelerations(&work.p_over_rho2, wall_p, &work.boundary_grad, accel_out);
+    fluid.accelerations(&work.p_over_rho2, &work.boundary_grad, accel_out);
     stats
 }

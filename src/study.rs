@@ -235,6 +235,26 @@ impl Study {
         self.check(case, "simulation stable", 0.0, 1.0, 0.0, "bool", false);
     }
 
+    /// Logs an expected and a measured curve side by side under `analysis/<name>_expected` (grey) and
+    /// `analysis/<name>_measured` (blue) of the current case; a recording error is reported, not fatal.
+    pub fn log_comparison(
+        &self,
+        name: &str,
+        sim_time: Real,
+        expected: &[[Real; 2]],
+        measured: &[[Real; 2]],
+    ) {
+        for (suffix, points, color) in [
+            ("expected", expected, [40, 40, 40]),
+            ("measured", measured, [30, 90, 200]),
+        ] {
+            let path = format!("analysis/{name}_{suffix}");
+            if let Err(e) = self.recorder.log_line(&path, sim_time, points, color) {
+                eprintln!("{}: could not record {path}: {e:#}", self.name);
+            }
+        }
+    }
+
     /// Checks recorded so far.
     pub fn checks(&self) -> &[Check] {
         &self.checks

@@ -345,13 +345,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     profile.sort_by(|a, b| a[0].total_cmp(&b[0]));
     // Dimensionless: depth / L against p / (ρ g L); the expected line is the diagonal.
     let expected = [[0.0, 0.0], [1.0, 1.0]];
-    let t = sim.time();
-    let _ = study
-        .recorder
-        .log_line("analysis/pressure_expected", t, &expected, [40, 40, 40]);
-    let _ = study
-        .recorder
-        .log_line("analysis/pressure_measured", t, &profile, [200, 60, 30]);
+    study.log_comparison("pressure", sim.time(), &expected, &profile);
 }
 
 /// Surge front `Z(T)` interpolated from the probe samples.
@@ -425,13 +419,7 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
         .map(|&(t, x)| [t / time_unit - shift, x / a])
         .collect();
     let expected: Vec<[Real; 2]> = MARTIN_MOYCE.iter().map(|&(t, z)| [t, z]).collect();
-    let t = end;
-    let _ = study
-        .recorder
-        .log_line("analysis/front_martin_moyce", t, &expected, [40, 40, 40]);
-    let _ = study
-        .recorder
-        .log_line("analysis/front_measured", t, &measured, [30, 90, 200]);
+    study.log_comparison("front", end, &expected, &measured);
 }
 
 fn main() {

@@ -106,6 +106,8 @@ pub struct BoundaryParticles<const D: usize> {
     pub position: Vec<Vector<D>>,
     /// Akinci volumes.
     pub volume: Vec<Real>,
+    /// Wall pressures from the last pressure solve (the walls are part of the pressure system).
+    pub pressure: Vec<Real>,
 }
 
 impl<const D: usize> BoundaryParticles<D> {

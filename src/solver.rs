@@ -113,6 +113,7 @@ pub struct Simulation<const D: usize> {
     boundary_grid: Grid<D>,
     fluid_fluid: NeighborList<D>,
     fluid_boundary: NeighborList<D>,
+    boundary_fluid: NeighborList<D>,
     time: Real,
     step: u64,
     v_star: Vec<Vector<D>>,
@@ -140,6 +141,7 @@ impl<const D: usize> Simulation<D> {
             scene::sample_boundaries::<D>(scene, scene::wall_offset(&kernel, r));
         let boundary_volume = density::boundary_volumes(&boundary_position, &kernel);
         let boundary = BoundaryParticles {
+            pressure: vec![0.0; boundary_position.len()],
             position: boundary_position,
             volume: boundary_volume,
         };
@@ -216,6 +218,7 @@ impl<const D: usize> Simulation<D> {
             boundary_grid,
             fluid_fluid: NeighborList::default(),
             fluid_boundary: NeighborList::default(),
+            boundary_fluid: NeighborList::default(),
             time: 0.0,
             step: 0,
             v_star: Vec::new(),
@@ -270,7 +273,9 @@ impl<const D: usize> Simulation<D> {
         let pairs_estimate = if self.fluid_fluid.is_empty() {
             self.fluid.len() * (4 + 8 + 8 * D) * if D == 2 { 16 } else { 40 }
         } else {
-            self.fluid_fluid.heap_bytes() + self.fluid_boundary.heap_bytes()
+            self.fluid_fluid.heap_bytes()
+                + self.fluid_boundary.heap_bytes()
+                + self.boundary_fluid.heap_bytes()
         };
         self.fluid.heap_bytes()
             + self.boundary.len() * (8 * D + 8)
@@ -315,6 +320,9 @@ impl<const D: usize> Simulation<D> {
             NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
         self.fluid_boundary
             .cache_kernel(x, &self.boundary.position, &self.kernel);
+        let b = &self.boundary.position;
+        self.boundary_fluid = NeighborList::build(b, x, &grid, h, false);
+        self.boundary_fluid.cache_kernel(b, x, &self.kernel);
     }
 
     /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).
@@ -378,6 +386,7 @@ impl<const D: usize> Simulation<D> {
             velocity: &self.v_star,
             fluid: &self.fluid_fluid,
             boundary: &self.fluid_boundary,
+            boundary_fluid: &self.boundary_fluid,
             boundary_volume: &self.boundary.volume,
             rest_density: self.settings.rest_density,
         };
@@ -388,6 +397,7 @@ impl<const D: usize> Simulation<D> {
             &self.settings.pressure,
             &mut self.pressure_work,
             &mut self.fluid.pressure,
+            &mut self.boundary.pressure,
             &mut self.accel,
         )
     }

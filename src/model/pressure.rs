@@ -1,40 +1,55 @@
 //! Implicit incompressible SPH (Ihmsen et al. 2014): the pressure Poisson equation of Eq. 5,
 //! `Δt² ∇²p = ρ⁰ − ρ*`, solved with relaxed Jacobi and pressure clamped at zero (only compression acts).
 //!
-//! Written in the pressure-acceleration form (as SPlisHSPlasH does): each iteration computes
+//! **Walls are part of the pressure system.** Each wall sample `b` is a particle of mass `m_b = ρ⁰ V_b` (Akinci
+//! volume) and density `ρ⁰` that never moves, with its own unknown pressure `p_b ≥ 0` and its own row: the fluid
+//! may not change the wall's density (impermeability, `Dρ_b/Dt = 0`). The fluid feels the wall through the same
+//! symmetric pair force as another fluid particle. Written in the pressure-acceleration form:
 //! ```text
-//! a_i  = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − Σ_b ρ⁰ V_b (p_i/ρ_i²) ∇W_ib
-//! Ap_i = Δt² [ Σ_j m_j (a_i − a_j)·∇W_ij + Σ_b ρ⁰ V_b a_i·∇W_ib ]          (density change the pressures cause)
-//! p_i ← max(0, p_i + ω (ρ⁰ − ρ*_i − Ap_i) / a_ii)
+//! a_i  = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − Σ_b m_b (p_i/ρ_i² + p_b/ρ⁰²) ∇W_ib
+//! Ap_i = Δt² [ Σ_j m_j (a_i − a_j)·∇W_ij + Σ_b m_b a_i·∇W_ib ]        (fluid density change the pressures cause)
+//! Ap_b = −Δt² Σ_i m_i a_i·∇W_bi                                        (wall density change, a_b = 0)
+//! p ← max(0, p + ω (s − Ap) / a_diag)
 //! ```
-//! with `ρ*_i = ρ_i + Δt [Σ_j m_j v*_ij·∇W_ij + Σ_b ρ⁰ V_b v*_i·∇W_ib]` and the diagonal
-//! `a_ii = −(Δt²/ρ_i²) (‖g_f + g_b‖² + m_i Σ_j m_j ‖∇W_ij‖²)`, `g_f = Σ_j m_j ∇W_ij`, `g_b = ρ⁰ Σ_b V_b ∇W_ib`.
+//! with sources `s_i = ρ⁰ − ρ_i − Δt [Σ_j m_j v*_ij·∇W_ij + Σ_b m_b v*_i·∇W_ib]` and `s_b = Δt Σ_i m_i v*_i·∇W_bi`,
+//! and diagonals `a_ii = −(Δt²/ρ_i²)(‖g_i‖² + m_i Σ_j m_j ‖∇W_ij‖²)` (`g_i = Σ_j m_j ∇W_ij + Σ_b m_b ∇W_ib`),
+//! and for the walls the diagonally dominant bound `−Δt² Σ_i m_i ‖∇W_bi‖ Σ_b' (m_b'/ρ⁰²) ‖∇W_ib'‖` in place of the
+//! exact `a_bb = −(Δt² m_b/ρ⁰²) Σ_i m_i ‖∇W_bi‖²` (see `solve`).
 //!
-//! **Boundary pressure term: factor 1** (Akinci et al. 2012, as in SPlisHSPlasH). With it the discrete pressure
-//! gradient is the negative adjoint of the discrete divergence (boundary included), so the pressure does no work
-//! on a velocity field the solve made divergence-free: the projection cannot inject energy. Pressure mirroring
-//! with factor 2 gives the right wall force at uniform pressure but breaks that adjointness; measured here, it
-//! pumps energy into a resting column (kinetic energy growing without bound), and doubling the boundary term of
-//! the divergence as well (a mirror-velocity reading) grew it too. The pair force between fluid particles is
-//! symmetric, so pressure conserves momentum within the fluid.
+//! Why: with the wall pressure a sample of its own, a uniform pressure exerts no net force on a fluid particle next
+//! to a wall (the neighbourhood looks like fluid to it), so the hydrostatic state is a discrete equilibrium; and the
+//! pressure gradient is the negative adjoint of the divergence, walls included, so the pressure does no work on
+//! the flow the solve makes incompressible. The two common shortcuts each break one of these (measured here):
+//! mirroring `p_b = p_i` with factor 1 (Akinci 2012, SPlisHSPlasH) pushes wall-adjacent fluid into the wall with
+//! `p/ρ ‖g‖` at uniform pressure (about 10 g at the bottom of a 0.3 m column), and factor 2 is not adjoint and
+//! pumps energy into a resting column. All pair forces are antisymmetric, so momentum is conserved (the walls take
+//! the reaction). Measured on the quick water-column study against factor 1: pressure RMS 10.6 % → 4.8 % of ρgL,
+//! residual speed 4.9e-3 → 1.6e-3 √(gL); the cost is about twice the iterations (3D dam break: 9.6 vs 4.5).
 
 use crate::math::{max_deterministic, sum_deterministic, Real, Vector};
 use crate::neighbors::NeighborList;
 use crate::scene::PressureSolverSettings;
 use rayon::prelude::*;
 
+/// Wall samples whose Jacobi diagonal is below this fraction of the strongest wall diagonal of the step are not
+/// unknowns (their pressure stays 0). Measured on the quick water-column study (r = 1 cm): 0 diverges in 3D,
+/// 0.1 gives pressure RMS 5.3 % and rest speed 4.8e-3 √(gL), 0.3 gives 4.8 % and 1.6e-3 √(gL).
+pub const WALL_COUPLING_FRACTION: Real = 0.3;
+
 /// Result of one pressure solve.
 #[derive(Clone, Debug, Default)]
 pub struct PressureStats {
     /// Jacobi iterations.
     pub iterations: usize,
-    /// Average predicted relative density error after the last iteration.
+    /// Average predicted relative density error of the fluid after the last iteration.
     pub density_error_avg: Real,
-    /// Largest predicted relative compression of any particle after the last iteration.
+    /// Largest predicted relative compression of any fluid particle after the last iteration.
     pub density_error_max: Real,
-    /// Whether the average error reached the tolerance.
+    /// Average relative density change of the active wall samples (the impermeability residual).
+    pub wall_error_avg: Real,
+    /// Whether the fluid and wall errors both reached the tolerance.
     pub converged: bool,
-    /// Average error after each iteration.
+    /// Average fluid error after each iteration.
     pub history: Vec<Real>,
 }
 
@@ -47,35 +62,42 @@ pub struct PressureWorkspace<const D: usize> {
     error: Vec<Real>,
     p_over_rho2: Vec<Real>,
     boundary_grad: Vec<Vector<D>>,
+    wall_source: Vec<Real>,
+    wall_diagonal: Vec<Real>,
+    wall_error: Vec<Real>,
 }
 
-/// Fluid state the pressure solve reads.
+/// Fluid and wall state the pressure solve reads.
 pub struct FluidView<'a, const D: usize> {
-    /// Masses.
+    /// Fluid masses.
     pub mass: &'a [Real],
-    /// Densities of this step (Eq. 1).
+    /// Fluid densities of this step (Eq. 1).
     pub density: &'a [Real],
-    /// Velocities after all non-pressure forces, `v*`.
+    /// Fluid velocities after all non-pressure forces, `v*`.
     pub velocity: &'a [Vector<D>],
     /// Fluid–fluid neighbours with cached kernel values.
     pub fluid: &'a NeighborList<D>,
-    /// Fluid–boundary neighbours with cached kernel values.
+    /// Fluid–wall neighbours with cached kernel values.
     pub boundary: &'a NeighborList<D>,
-    /// Akinci boundary volumes.
+    /// Wall–fluid neighbours with cached kernel values.
+    pub boundary_fluid: &'a NeighborList<D>,
+    /// Akinci wall volumes.
     pub boundary_volume: &'a [Real],
     /// `ρ_f⁰`.
     pub rest_density: Real,
 }
 
 impl<const D: usize> FluidView<'_, D> {
-    /// Pressure accelerations `a_i` of Eq. 5's discretisation for the pressures behind `p_over_rho2 = p/ρ²`,
-    /// with `boundary_grad_i = ρ⁰ Σ_b V_b ∇W_ib` precomputed for the step.
+    /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and wall pressures `wall_p`, with
+    /// `boundary_grad_i = Σ_b m_b ∇W_ib` precomputed for the step.
     fn accelerations(
         &self,
         p_over_rho2: &[Real],
+        wall_p: &[Real],
         boundary_grad: &[Vector<D>],
         out: &mut [Vector<D>],
     ) {
+        let inv_rho0_2 = 1.0 / (self.rest_density * self.rest_density);
         out.par_iter_mut().enumerate().for_each(|(i, a)| {
             let pi = p_over_rho2[i];
             let mut acc = boundary_grad[i] * (-pi);
@@ -83,21 +105,32 @@ impl<const D: usize> FluidView<'_, D> {
                 let j = self.fluid.index(k);
                 acc -= self.fluid.grad_w(k) * (self.mass[j] * (pi + p_over_rho2[j]));
             }
+            for k in self.boundary.range(i) {
+                let b = self.boundary.index(k);
+                let pb = wall_p[b];
+                if pb > 0.0 {
+                    acc -= self.boundary.grad_w(k)
+                        * (self.rest_density * self.boundary_volume[b] * pb * inv_rho0_2);
+                }
+            }
             *a = acc;
         });
     }
 }
 
-/// Solves for the pressures `p` (warm start on entry) and writes the pressure accelerations into `accel_out`.
+/// Solves for the fluid pressures `p` and wall pressures `wall_p` (warm starts on entry) and writes the fluid's
+/// pressure accelerations into `accel_out`.
 pub fn solve<const D: usize>(
     fluid: &FluidView<'_, D>,
     dt: Real,
     settings: &PressureSolverSettings,
     work: &mut PressureWorkspace<D>,
     p: &mut [Real],
+    wall_p: &mut [Real],
     accel_out: &mut [Vector<D>],
 ) -> PressureStats {
     let n = p.len();
+    let nb = wall_p.len();
     let rho0 = fluid.rest_density;
     work.source.resize(n, 0.0);
     work.diagonal.resize(n, 0.0);
@@ -105,16 +138,19 @@ pub fn solve<const D: usize>(
     work.error.resize(n, 0.0);
     work.p_over_rho2.resize(n, 0.0);
     work.boundary_grad.resize(n, Vector::<D>::zeros());
+    work.wall_source.resize(nb, 0.0);
+    work.wall_diagonal.resize(nb, 0.0);
+    work.wall_error.resize(nb, 0.0);
     let dt2 = dt * dt;
+    let v = fluid.velocity;
 
-    // Source term ρ⁰ − ρ*, diagonal a_ii and the boundary gradient sum ρ⁰ Σ_b V_b ∇W_ib.
+    // Fluid rows: source ρ⁰ − ρ*, diagonal a_ii and g_b = Σ_b m_b ∇W_ib.
     work.source
         .par_iter_mut()
         .zip(work.diagonal.par_iter_mut())
         .zip(work.boundary_grad.par_iter_mut())
         .enumerate()
         .for_each(|(i, ((s, a_ii), bg))| {
-            let v = &fluid.velocity;
             let mut div = 0.0;
             let mut g = Vector::<D>::zeros();
             let mut g2 = 0.0;
@@ -136,16 +172,70 @@ pub fn solve<const D: usize>(
             *s = rho0 - (rho + dt * div);
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
         });
+    // Wall rows: source −Δt Dρ_b/Dt and a Jacobi diagonal. Neighbouring wall samples share their fluid neighbours
+    // and are coupled about as strongly as each is to itself, so the plain diagonal `a_bb` lets Jacobi diverge.
+    // The wall rows use the bound `R_b = Δt² Σ_i m_i ‖∇W_bi‖ h_i ≥ Σ_b' |A_bb'|` instead, with
+    // `h_i = Σ_b' (m_b'/ρ⁰²) ‖∇W_ib'‖`, which makes the wall block diagonally dominant.
+    let bf = fluid.boundary_fluid;
+    let h: Vec<Real> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let b = &fluid.boundary;
+            b.range(i)
+                .map(|k| fluid.boundary_volume[b.index(k)] * b.grad_w(k).norm())
+                .sum::<Real>()
+                / rho0
+        })
+        .collect();
+    work.wall_source
+        .par_iter_mut()
+        .zip(work.wall_diagonal.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (s, a_bb))| {
+            let mut div = 0.0;
+            let mut bound = 0.0;
+            for k in bf.range(b) {
+                let i = bf.index(k);
+                div -= fluid.mass[i] * v[i].dot(bf.grad_w(k));
+                bound += fluid.mass[i] * bf.grad_w(k).norm() * h[i];
+            }
+            *s = -dt * div;
+            *a_bb = -dt2 * bound;
+        });
 
+    // Wall samples that barely touch the fluid (second layer, edges of the support) have rows with a tiny
+    // diagonal: their pressure hardly changes any density, so Jacobi lets it grow without bound across steps
+    // (10⁸ Pa after 60 steps of a 3D dam break). Only samples coupled to the fluid with at least
+    // `WALL_COUPLING_FRACTION` of this step's strongest coupling are unknowns; the others keep p_b = 0.
+    let wall_frac = WALL_COUPLING_FRACTION;
+    let strongest = work
+        .wall_diagonal
+        .iter()
+        .fold(0.0 as Real, |m, d| m.max(d.abs()));
+    work.wall_diagonal.par_iter_mut().for_each(|d| {
+        if d.abs() < wall_frac * strongest {
+            *d = 0.0;
+        }
+    });
     let mut stats = PressureStats::default();
     let min_diag = 1e-12 * dt2 / rho0;
     let density = fluid.density;
+    let active_walls = work
+        .wall_diagonal
+        .iter()
+        .filter(|d| d.abs() > min_diag)
+        .count();
     loop {
         work.p_over_rho2
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-        fluid.accelerations(&work.p_over_rho2, &work.boundary_grad, &mut work.accel);
+        fluid.accelerations(
+            &work.p_over_rho2,
+            wall_p,
+            &work.boundary_grad,
+            &mut work.accel,
+        );
         let accel = &work.accel;
         let (source, diagonal, boundary_grad) = (&work.source, &work.diagonal, &work.boundary_grad);
         p.par_iter_mut()
@@ -168,12 +258,38 @@ pub fn solve<const D: usize>(
                     0.0
                 };
             });
+        let (wall_source, wall_diagonal) = (&work.wall_source, &work.wall_diagonal);
+        wall_p
+            .par_iter_mut()
+            .zip(work.wall_error.par_iter_mut())
+            .enumerate()
+            .for_each(|(b, (pb, err))| {
+                if wall_diagonal[b].abs() <= min_diag {
+                    *pb = 0.0;
+                    *err = 0.0;
+                    return;
+                }
+                let mut ap = 0.0;
+                for k in bf.range(b) {
+                    ap -= fluid.mass[bf.index(k)] * accel[bf.index(k)].dot(bf.grad_w(k));
+                }
+                ap *= dt2;
+                let e = (ap - wall_source[b]) / rho0;
+                *err = if *pb > 0.0 { e } else { e.max(0.0) };
+                *pb = (*pb + settings.omega * (wall_source[b] - ap) / wall_diagonal[b]).max(0.0);
+            });
         stats.iterations += 1;
         let error = &work.error;
         let avg = sum_deterministic(n, |i| error[i].abs()) / n.max(1) as Real;
+        let wall_error = &work.wall_error;
+        let wall_avg = sum_deterministic(nb, |b| wall_error[b].abs()) / active_walls.max(1) as Real;
         stats.history.push(avg);
         stats.density_error_avg = avg;
-        if stats.iterations >= settings.min_iterations && avg <= settings.tolerance {
+        stats.wall_error_avg = wall_avg;
+        if stats.iterations >= settings.min_iterations
+            && avg <= settings.tolerance
+            && wall_avg <= settings.tolerance
+        {
             stats.converged = true;
             break;
         }
@@ -186,6 +302,6 @@ pub fn solve<const D: usize>(
         .par_iter_mut()
         .enumerate()
         .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-    fluid.accelerations(&work.p_over_rho2, &work.boundary_grad, accel_out);
+    fluid.accelerations(&work.p_over_rho2, wall_p, &work.boundary_grad, accel_out);
     stats
 }

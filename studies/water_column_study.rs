@@ -76,7 +76,7 @@ impl Default for Config {
             column_width: 0.25,
             column_height: 0.5,
             tank_length: 1.5,
-            settle_time: 6.0,
+            settle_time: 10.0,
             viscosity: 0.01,
             pressure_tolerance: 5e-4,
             rest_viscosity: 1.0,
@@ -91,7 +91,7 @@ impl StudyConfig for Config {
     fn quick() -> Self {
         Self {
             particle_radius: 0.01,
-            settle_time: 4.0,
+            settle_time: 8.0,
             ..Self::default()
         }
     }

@@ -301,6 +301,33 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
         Real::NAN
     };
     study.check_at_most(case, "pressure RMS error / (rho g L)", rms, 0.03, "1");
+    // The same comparison for the pressure profile: particles averaged in layers one spacing deep. It separates a
+    // wrong hydrostatic law (bias) from particle-to-particle scatter, which the per-particle RMS above mixes in.
+    let layer = 2.0 * r;
+    let layers = (l / layer).ceil() as usize + 2;
+    let mut sums = vec![(0.0, 0.0, 0usize); layers];
+    for (x, p) in f.position.iter().zip(&f.pressure) {
+        let depth = surface - x[D - 1];
+        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+            continue;
+        }
+        let k = ((depth / layer) as usize).min(layers - 1);
+        sums[k].0 += p - rho0 * g * depth;
+        sums[k].2 += 1;
+    }
+    let used: Vec<Real> = sums
+        .iter()
+        .filter(|s| s.2 > 0)
+        .map(|s| s.0 / s.2 as Real / (rho0 * g * l))
+        .collect();
+    let profile_rms = (used.iter().map(|e| e * e).sum::<Real>() / used.len().max(1) as Real).sqrt();
+    study.check_at_most(
+        case,
+        "layer-mean pressure RMS error / (rho g L)",
+        profile_rms,
+        0.03,
+        "1",
+    );
     // The solver's average density error over the last quarter of the run.
     let tail = probe.density_error.len() * 3 / 4;
     let err = probe.density_error[tail..]

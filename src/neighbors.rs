@@ -309,6 +309,47 @@ impl<const D: usize> NeighborList<D> {
         });
     }
 
+    /// The reverse lists: for every data point `j` of this list, the query points that have it as a neighbour,
+    /// with the cached kernel values carried over (`W` is symmetric, `∇W` changes sign). Equal to a spatial query
+    /// of the data points among the query points, at the cost of a counting sort of the pairs.
+    pub fn transpose(&self, data_len: usize) -> Self {
+        let mut offsets = vec![0u32; data_len + 1];
+        for &j in &self.indices {
+            offsets[j as usize + 1] += 1;
+        }
+        for k in 0..data_len {
+            offsets[k + 1] += offsets[k];
+        }
+        let mut fill = offsets.clone();
+        let n = self.indices.len();
+        let mut indices = vec![0u32; n];
+        let cached = self.w.len() == n;
+        let mut w = if cached { vec![0.0; n] } else { Vec::new() };
+        let mut grad_w = if cached {
+            vec![Vector::<D>::zeros(); n]
+        } else {
+            Vec::new()
+        };
+        for i in 0..self.len() {
+            for p in self.range(i) {
+                let j = self.indices[p] as usize;
+                let slot = fill[j] as usize;
+                fill[j] += 1;
+                indices[slot] = i as u32;
+                if cached {
+                    w[slot] = self.w[p];
+                    grad_w[slot] = -self.grad_w[p];
+                }
+            }
+        }
+        Self {
+            offsets,
+            indices,
+            w,
+            grad_w,
+        }
+    }
+
     /// Number of query points.
     pub fn len(&self) -> usize {
         self.offsets.len().saturating_sub(1)
@@ -455,6 +496,45 @@ mod tests {
     #[test]
     fn grid_matches_brute_force_3d() {
         suite::<3>();
+    }
+
+    #[test]
+    fn transpose_equals_the_reverse_spatial_query() {
+        let mut seed = 11;
+        let a = random_points::<3>(1500, 1.0, &mut seed);
+        let b = random_points::<3>(900, 1.0, &mut seed);
+        let k = CubicSpline::<3>::new(0.12);
+        let mut ab = NeighborList::build(&a, &b, &Grid::build(&b, k.support()), k.support(), false);
+        ab.cache_kernel(&a, &b, &k);
+        let mut ba = NeighborList::build(&b, &a, &Grid::build(&a, k.support()), k.support(), false);
+        ba.cache_kernel(&b, &a, &k);
+        let t = ab.transpose(b.len());
+        assert_eq!(t.len(), b.len());
+        for j in 0..b.len() {
+            let mut got: Vec<(u32, u64, [u64; 3])> = t
+                .range(j)
+                .map(|p| {
+                    (
+                        t.index(p) as u32,
+                        t.w(p).to_bits(),
+                        t.grad_w(p).map(|c| c.to_bits()).into(),
+                    )
+                })
+                .collect();
+            let mut want: Vec<(u32, u64, [u64; 3])> = ba
+                .range(j)
+                .map(|p| {
+                    (
+                        ba.index(p) as u32,
+                        ba.w(p).to_bits(),
+                        ba.grad_w(p).map(|c| c.to_bits()).into(),
+                    )
+                })
+                .collect();
+            got.sort();
+            want.sort();
+            assert_eq!(got, want, "reverse neighbours of point {j}");
+        }
     }
 
     #[test]

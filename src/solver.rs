@@ -320,9 +320,8 @@ impl<const D: usize> Simulation<D> {
             NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
         self.fluid_boundary
             .cache_kernel(x, &self.boundary.position, &self.kernel);
-        let b = &self.boundary.position;
-        self.boundary_fluid = NeighborList::build(b, x, &grid, h, false);
-        self.boundary_fluid.cache_kernel(b, x, &self.kernel);
+        // Wall–fluid lists are the transpose of the fluid–wall lists (no second spatial query).
+        self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
     }
 
     /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).

@@ -1,10 +1,11 @@
 //! The time step of MODEL.md Sec. 3.5 for the fluid phase with static boundaries.
 //!
-//! 1. neighbour search (fluid–fluid, fluid–boundary) and kernel caches;
+//! 1. neighbour search (fluid–fluid, fluid–wall, and wall–fluid as its transpose) and kernel caches;
 //! 2. densities (Eq. 1);
 //! 3. gravity;
 //! 4. the implicit velocity system (Eq. 23) with the terms the scene needs (viscosity, Eq. 18);
-//! 5. the IISPH pressure solve (Eq. 5) on the predicted velocities, and the pressure accelerations;
+//! 5. the IISPH pressure solve (Eq. 5) on the predicted velocities, walls included as pressure unknowns, and the
+//!    pressure accelerations;
 //! 6. symplectic Euler: `v ← v + Δt a_p`, `x ← x + Δt v`.
 //!
 //! A term the scene does not need is not evaluated (zero viscosity: no velocity solve), and the per-step

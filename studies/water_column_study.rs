@@ -72,7 +72,7 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             dim: 2,
-            particle_radius: 0.0025,
+            particle_radius: 0.005,
             column_width: 0.25,
             column_height: 0.5,
             tank_length: 1.5,

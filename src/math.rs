@@ -45,6 +45,14 @@ pub fn max_deterministic(n: usize, f: impl Fn(usize) -> Real + Sync + Send) -> R
     )
 }
 
+/// Largest component `axis` over `points` (−∞ for no points): the top of a fluid, the front of a surge.
+pub fn max_along<const D: usize>(points: &[Vector<D>], axis: usize) -> Real {
+    points
+        .iter()
+        .map(|x| x[axis])
+        .fold(Real::NEG_INFINITY, Real::max)
+}
+
 /// The unit vector along the last axis: "up" (y in 2D, z in 3D). Gravity points along its negative.
 pub fn up<const D: usize>() -> Vector<D> {
     let mut e = Vector::<D>::zeros();

@@ -13,7 +13,9 @@
 //! observers read [`Simulation`]'s state through its accessors and the returned statistics.
 
 use crate::kernel::CubicSpline;
-use crate::math::{max_deterministic, sum_deterministic, vector_from_slice, Real, Vector};
+use crate::math::{
+    max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
+};
 use crate::model::{density, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles};
@@ -118,6 +120,8 @@ pub struct Simulation<const D: usize> {
     time: Real,
     step: u64,
     v_star: Vec<Vector<D>>,
+    /// Solution buffer of the implicit velocity solve (swapped with `v_star`, kept to avoid an allocation a step).
+    v_implicit: Vec<Vector<D>>,
     accel: Vec<Vector<D>>,
     cg_work: implicit::CgWorkspace<D>,
     pressure_work: pressure::PressureWorkspace<D>,
@@ -155,12 +159,7 @@ impl<const D: usize> Simulation<D> {
             ));
         }
         // Initial pressures: hydrostatic below the top of each particle's column of fluid (a warm start only).
-        let top = sample
-            .position
-            .iter()
-            .map(|x| x[D - 1])
-            .fold(Real::NEG_INFINITY, Real::max)
-            + r;
+        let top = max_along(&sample.position, D - 1) + r;
         let g = gravity.norm();
         // Fluid volume 1/Σ_lattice W, so that the sampled blocks start at rest density (scene::sampling docs).
         let mass = rest_density * scene::lattice_volume(&kernel, r);
@@ -223,6 +222,7 @@ impl<const D: usize> Simulation<D> {
             time: 0.0,
             step: 0,
             v_star: Vec::new(),
+            v_implicit: Vec::new(),
             accel: Vec::new(),
             cg_work: Default::default(),
             pressure_work: Default::default(),
@@ -342,7 +342,6 @@ impl<const D: usize> Simulation<D> {
     /// Leaves `v*` in the velocity buffer used by the pressure solve.
     pub fn solve_velocities(&mut self, dt: Real) -> Option<implicit::CgStats> {
         let g = self.settings.gravity;
-        let n = self.fluid.len();
         self.v_star.clear();
         self.v_star
             .extend(self.fluid.velocity.iter().map(|v| v + g * dt));
@@ -358,9 +357,14 @@ impl<const D: usize> Simulation<D> {
             &self.fluid.density,
         );
         // Warm start v* + Δv of the previous step.
-        let mut v: Vec<Vector<D>> = (0..n)
-            .map(|i| self.v_star[i] + self.fluid.implicit_dv[i])
-            .collect();
+        let v = &mut self.v_implicit;
+        v.clear();
+        v.extend(
+            self.v_star
+                .iter()
+                .zip(&self.fluid.implicit_dv)
+                .map(|(a, b)| a + b),
+        );
         let stats = implicit::solve(
             &self.fluid.mass,
             &self.v_star,
@@ -369,12 +373,18 @@ impl<const D: usize> Simulation<D> {
             self.settings.velocity.tolerance,
             self.settings.velocity.max_iterations,
             &mut self.cg_work,
-            &mut v,
+            v,
         );
-        for ((dv, new), old) in self.fluid.implicit_dv.iter_mut().zip(&v).zip(&self.v_star) {
+        for ((dv, new), old) in self
+            .fluid
+            .implicit_dv
+            .iter_mut()
+            .zip(v.iter())
+            .zip(&self.v_star)
+        {
             *dv = new - old;
         }
-        self.v_star = v;
+        std::mem::swap(&mut self.v_star, &mut self.v_implicit);
         Some(stats)
     }
 

@@ -9,7 +9,7 @@
 //!     `T = t √(2g/a)` must lie within 10 % of the measured data for `T ≤ 3.5`. The experiment's gate took time to
 //!     open, so a constant time shift `|ΔT| ≤ 0.2` is fitted and reported.
 
-use porous_sph::math::Real;
+use porous_sph::math::{max_along, Real};
 use porous_sph::run::{run, Observer, RunError};
 use porous_sph::scene::{
     Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep,
@@ -187,13 +187,7 @@ struct Probe {
 impl<const D: usize> Observer<D> for Probe {
     fn observe(&mut self, sim: &Simulation<D>, s: &StepStats) -> anyhow::Result<()> {
         let r = sim.settings().particle_radius;
-        let front = sim
-            .fluid()
-            .position
-            .iter()
-            .map(|x| x[0])
-            .fold(Real::NEG_INFINITY, Real::max)
-            + r;
+        let front = max_along(&sim.fluid().position, 0) + r;
         self.front.push((s.time, front));
         self.max_speed.push((s.time, s.max_speed));
         self.density_error.push(s.pressure.density_error_avg);
@@ -276,12 +270,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let r = c.particle_radius;
     let h = sim.kernel().support();
     let l = c.column_height;
-    let surface = f
-        .position
-        .iter()
-        .map(|x| x[D - 1])
-        .fold(Real::NEG_INFINITY, Real::max)
-        + r;
+    let surface = max_along(&f.position, D - 1) + r;
     let mut sq = 0.0;
     let mut n = 0usize;
     let mut profile = Vec::new();

@@ -65,6 +65,8 @@ pub struct PressureWorkspace<const D: usize> {
     wall_source: Vec<Real>,
     wall_diagonal: Vec<Real>,
     wall_error: Vec<Real>,
+    /// `h_i = Σ_b (m_b/ρ⁰²) ‖∇W_ib‖` per fluid particle (times ρ⁰), for the wall rows' diagonal bound.
+    wall_gradient_norm: Vec<Real>,
 }
 
 /// Fluid and wall state the pressure solve reads.
@@ -177,16 +179,19 @@ pub fn solve<const D: usize>(
     // The wall rows use the bound `R_b = Δt² Σ_i m_i ‖∇W_bi‖ h_i ≥ Σ_b' |A_bb'|` instead, with
     // `h_i = Σ_b' (m_b'/ρ⁰²) ‖∇W_ib'‖`, which makes the wall block diagonally dominant.
     let bf = fluid.boundary_fluid;
-    let h: Vec<Real> = (0..n)
-        .into_par_iter()
-        .map(|i| {
+    work.wall_gradient_norm.resize(n, 0.0);
+    work.wall_gradient_norm
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(i, hi)| {
             let b = &fluid.boundary;
-            b.range(i)
+            *hi = b
+                .range(i)
                 .map(|k| fluid.boundary_volume[b.index(k)] * b.grad_w(k).norm())
                 .sum::<Real>()
-                / rho0
-        })
-        .collect();
+                / rho0;
+        });
+    let h = &work.wall_gradient_norm;
     work.wall_source
         .par_iter_mut()
         .zip(work.wall_diagonal.par_iter_mut())

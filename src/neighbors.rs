@@ -350,6 +350,14 @@ impl<const D: usize> NeighborList<D> {
         }
     }
 
+    /// Lists for `queries` query points without any neighbour (a phase pair that a scene does not have).
+    pub fn empty(queries: usize) -> Self {
+        Self {
+            offsets: vec![0; queries + 1],
+            ..Default::default()
+        }
+    }
+
     /// Number of query points.
     pub fn len(&self) -> usize {
         self.offsets.len().saturating_sub(1)

@@ -99,6 +99,54 @@ impl<const D: usize> FluidParticles<D> {
     }
 }
 
+/// Porous solid particles (MODEL.md "Sampling and masses"). Each samples a volume `V_k` of its body *including*
+/// the pores; its skeleton occupies `(1 − φ_k) V_k` and its mass is `m_k = (1 − φ_k) ρ_s⁰ V_k`.
+#[derive(Clone, Debug, Default)]
+pub struct SolidParticles<const D: usize> {
+    /// Stable particle ids (numbered separately from the fluid's).
+    pub id: Vec<u32>,
+    /// Index of the body each particle belongs to.
+    pub body: Vec<u32>,
+    /// Positions `x_k`.
+    pub position: Vec<Vector<D>>,
+    /// Velocities `v_k` (zero for fixed bodies).
+    pub velocity: Vec<Vector<D>>,
+    /// Sampling volumes `V_k`, pores included.
+    pub volume: Vec<Real>,
+    /// Porosities `φ_k`.
+    pub porosity: Vec<Real>,
+    /// Masses `(1 − φ_k) ρ_s⁰ V_k`.
+    pub mass: Vec<Real>,
+    /// Solid densities of Eq. 3, `(1 − φ_k) ρ_s⁰ Σ_l V_l W_kl`.
+    pub density: Vec<Real>,
+    /// Saturations of Eq. 12, in [0, 1].
+    pub saturation: Vec<Real>,
+    /// Pore pressures from the last pressure solve (see `model::pressure`).
+    pub pressure: Vec<Real>,
+}
+
+impl<const D: usize> SolidParticles<D> {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True if there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+
+    /// Skeleton volume `(1 − φ_k) V_k` of particle `k`.
+    pub fn skeleton_volume(&self, k: usize) -> Real {
+        (1.0 - self.porosity[k]) * self.volume[k]
+    }
+
+    /// Bytes held by the particle arrays.
+    pub fn heap_bytes(&self) -> usize {
+        self.len() * (8 + 2 * std::mem::size_of::<Vector<D>>() + 6 * 8)
+    }
+}
+
 /// Static boundary samples with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`.
 #[derive(Clone, Debug, Default)]
 pub struct BoundaryParticles<const D: usize> {

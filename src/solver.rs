@@ -16,13 +16,18 @@ use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
-use crate::model::{density, implicit, pressure, viscosity};
+use crate::model::{density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
-use crate::particles::{BoundaryParticles, FluidParticles};
+use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
-    self, PressureSolverSettings, Scene, SceneError, TimeStep, VelocitySolverSettings,
+    self, Coupling, PressureSolverSettings, Scene, SceneError, Shape, TimeStep,
+    VelocitySolverSettings,
 };
 use std::time::Instant;
+
+fn ms_since(t: Instant) -> Real {
+    t.elapsed().as_secs_f64() * 1e3
+}
 
 /// Steps between re-sorting the fluid particles by grid cell for memory locality.
 pub const RESORT_INTERVAL: u64 = 16;
@@ -44,10 +49,27 @@ pub struct StepStats {
     pub kinetic_energy: Real,
     /// Largest particle speed after the step.
     pub max_speed: Real,
-    /// Fluid volume inside porous bodies (0 without solids).
+    /// Fluid volume (at rest density) inside porous bodies, m³ (m² in 2D); 0 without solids.
     pub absorbed_volume: Real,
+    /// Mean saturation (Eq. 12) over all solid particles; 0 without solids.
+    pub saturation_mean: Real,
+    /// Per porous body, in scene order.
+    pub bodies: Vec<BodyStats>,
     /// Wall-clock milliseconds of the parts of the step.
     pub timing: StepTiming,
+}
+
+/// What the fluid does to one porous body in a step.
+#[derive(Clone, Debug, Default)]
+pub struct BodyStats {
+    /// Fluid volume at rest density inside the body's shape.
+    pub absorbed_volume: Real,
+    /// Mean saturation of its particles.
+    pub saturation_mean: Real,
+    /// Pressure force of the fluid on the skeleton (Eq. 17), N (N/m in 2D), `D` components.
+    pub buoyancy: Vec<Real>,
+    /// Drag force of the fluid on the skeleton (reaction of Eq. 16), `D` components.
+    pub drag: Vec<Real>,
 }
 
 /// Wall-clock milliseconds per part of the step.
@@ -63,6 +85,9 @@ pub struct StepTiming {
     pub pressure_ms: Real,
     /// Integration and statistics.
     pub integrate_ms: Real,
+    /// The porous parts included in the above: fluid–solid neighbours, Eq. 4 and 12, the drag term and the body
+    /// forces (0 without porous bodies).
+    pub porous_ms: Real,
     /// The whole step.
     pub total_ms: Real,
 }
@@ -105,6 +130,25 @@ pub struct Settings<const D: usize> {
     pub velocity: VelocitySolverSettings,
     /// Speed above which the run is unstable.
     pub runaway_speed: Real,
+    /// Implicit or explicit coupling forces.
+    pub coupling: Coupling,
+}
+
+/// A porous body's fixed properties.
+#[derive(Clone, Debug)]
+pub struct Body {
+    /// The region it fills.
+    pub shape: Shape,
+    /// `φ`.
+    pub porosity: Real,
+    /// `ρ_s⁰`.
+    pub solid_density: Real,
+    /// `μ_por` of Eq. 16.
+    pub drag: Real,
+    /// Number of its solid particles.
+    pub particles: usize,
+    /// Its sampled volume `Σ_k V_k`, pores included.
+    pub volume: Real,
 }
 
 /// A running simulation in `D` dimensions.
@@ -117,6 +161,23 @@ pub struct Simulation<const D: usize> {
     fluid_fluid: NeighborList<D>,
     fluid_boundary: NeighborList<D>,
     boundary_fluid: NeighborList<D>,
+    solid: SolidParticles<D>,
+    bodies: Vec<Body>,
+    solid_grid: Grid<D>,
+    fluid_solid: NeighborList<D>,
+    solid_fluid: NeighborList<D>,
+    /// `Σ_l V_l W_kl` per solid particle (fixed bodies: computed once).
+    solid_volume_sum: Vec<Real>,
+    /// `μ_por` per solid particle.
+    solid_drag: Vec<Real>,
+    /// Skeleton volumes `(1 − φ_k) V_k` per solid particle.
+    skeleton_volume: Vec<Real>,
+    /// Fluid-phase densities of Eq. 1 (fluid and walls) when solids exist; `fluid.density` holds Eq. 4.
+    phase_density: Vec<Real>,
+    /// Drag reaction per body from the last velocity solve.
+    body_drag: Vec<Vector<D>>,
+    /// Milliseconds spent on porous parts in the current step.
+    porous_ms: Real,
     time: Real,
     step: u64,
     v_star: Vec<Vector<D>>,
@@ -201,6 +262,76 @@ impl<const D: usize> Simulation<D> {
             .unwrap_or(20.0 * speed_scale + 10.0 * max_start_speed);
 
         let boundary_grid = Grid::build(&boundary.position, kernel.support());
+
+        // Porous solids: sampled on the fluid lattice with volumes V_f (Σ_l V_l W_kl = 1 inside a body).
+        let solid_sample = scene::sample_solids::<D>(scene);
+        let v_s = scene::lattice_volume(&kernel, r);
+        let mut bodies: Vec<Body> = scene
+            .porous_bodies
+            .iter()
+            .map(|b| Body {
+                shape: b.shape.clone(),
+                porosity: b.porosity,
+                solid_density: b.solid_density,
+                drag: b.drag,
+                particles: 0,
+                volume: 0.0,
+            })
+            .collect();
+        let mut solid = SolidParticles::default();
+        for (k, (x, &b)) in solid_sample
+            .position
+            .iter()
+            .zip(&solid_sample.body)
+            .enumerate()
+        {
+            let body = &mut bodies[b as usize];
+            body.particles += 1;
+            body.volume += v_s;
+            solid.id.push(k as u32);
+            solid.body.push(b);
+            solid.position.push(*x);
+            solid.velocity.push(Vector::<D>::zeros());
+            solid.volume.push(v_s);
+            solid.porosity.push(body.porosity);
+            solid
+                .mass
+                .push((1.0 - body.porosity) * body.solid_density * v_s);
+            solid.saturation.push(0.0);
+            solid.pressure.push(0.0);
+        }
+        if let Some(k) = bodies.iter().position(|b| b.particles == 0) {
+            return Err(SceneError::invalid(
+                format!("porous_bodies[{k}].shape"),
+                format!("holds no particle at particle radius {r}: make it at least one spacing 2r wide"),
+            ));
+        }
+        let h = kernel.support();
+        let solid_grid = Grid::build(&solid.position, h);
+        // Fixed bodies: the solid–solid lists are needed once, for Σ_l V_l W_kl.
+        let mut solid_solid =
+            NeighborList::build(&solid.position, &solid.position, &solid_grid, h, true);
+        solid_solid.cache_kernel(&solid.position, &solid.position, &kernel);
+        let mut solid_volume_sum = vec![0.0; solid.len()];
+        density::solid_volume_sum(
+            &solid.volume,
+            &solid_solid,
+            kernel.w_zero(),
+            &mut solid_volume_sum,
+        );
+        solid.density = vec![0.0; solid.len()];
+        density::solid_density(
+            &solid.mass,
+            &solid.volume,
+            &solid_volume_sum,
+            &mut solid.density,
+        );
+        let solid_drag = solid
+            .body
+            .iter()
+            .map(|&b| bodies[b as usize].drag)
+            .collect();
+        let skeleton_volume = (0..solid.len()).map(|k| solid.skeleton_volume(k)).collect();
         Ok(Self {
             settings: Settings {
                 particle_radius: r,
@@ -211,6 +342,7 @@ impl<const D: usize> Simulation<D> {
                 pressure: scene.pressure_solver.clone(),
                 velocity: scene.velocity_solver.clone(),
                 runaway_speed,
+                coupling: scene.coupling,
             },
             kernel,
             fluid,
@@ -219,6 +351,17 @@ impl<const D: usize> Simulation<D> {
             fluid_fluid: NeighborList::default(),
             fluid_boundary: NeighborList::default(),
             boundary_fluid: NeighborList::default(),
+            body_drag: vec![Vector::<D>::zeros(); bodies.len()],
+            porous_ms: 0.0,
+            solid,
+            bodies,
+            solid_grid,
+            fluid_solid: NeighborList::default(),
+            solid_fluid: NeighborList::default(),
+            solid_volume_sum,
+            solid_drag,
+            skeleton_volume,
+            phase_density: Vec::new(),
             time: 0.0,
             step: 0,
             v_star: Vec::new(),
@@ -247,6 +390,30 @@ impl<const D: usize> Simulation<D> {
     /// Fluid particles (read-only).
     pub fn fluid(&self) -> &FluidParticles<D> {
         &self.fluid
+    }
+
+    /// Porous solid particles (read-only).
+    pub fn solid(&self) -> &SolidParticles<D> {
+        &self.solid
+    }
+
+    /// The porous bodies of the scene.
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+
+    /// True if the scene has porous solids (otherwise every porous term is skipped).
+    pub fn has_solids(&self) -> bool {
+        !self.solid.is_empty()
+    }
+
+    /// Fluid-phase densities of Eq. 1 (equal to [`FluidParticles::density`] without solids, which then holds Eq. 4).
+    pub fn fluid_phase_density(&self) -> &[Real] {
+        if self.has_solids() {
+            &self.phase_density
+        } else {
+            &self.fluid.density
+        }
     }
 
     /// Boundary samples (read-only).
@@ -279,6 +446,9 @@ impl<const D: usize> Simulation<D> {
                 + self.boundary_fluid.heap_bytes()
         };
         self.fluid.heap_bytes()
+            + self.solid.heap_bytes()
+            + self.fluid_solid.heap_bytes()
+            + self.solid_fluid.heap_bytes()
             + self.boundary.len() * (8 * D + 8)
             + pairs_estimate
             + self.fluid.len() * 8 * D * 8
@@ -323,93 +493,245 @@ impl<const D: usize> Simulation<D> {
             .cache_kernel(x, &self.boundary.position, &self.kernel);
         // Wall–fluid lists are the transpose of the fluid–wall lists (no second spatial query).
         self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
+        if self.has_solids() {
+            let t = Instant::now();
+            let s = &self.solid.position;
+            self.fluid_solid = NeighborList::build(x, s, &self.solid_grid, h, false);
+            self.fluid_solid.cache_kernel(x, s, &self.kernel);
+            self.solid_fluid = self.fluid_solid.transpose(self.solid.len());
+            self.porous_ms += ms_since(t);
+        } else if self.fluid_solid.len() != self.fluid.len() {
+            self.fluid_solid = NeighborList::empty(self.fluid.len());
+        }
     }
 
     /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).
     pub fn update_densities(&mut self) {
+        let rho0 = self.settings.rest_density;
+        let solids = self.has_solids();
+        let out = if solids {
+            self.phase_density.resize(self.fluid.len(), 0.0);
+            &mut self.phase_density
+        } else {
+            &mut self.fluid.density
+        };
         density::fluid_density(
             &self.fluid.mass,
             &self.fluid_fluid,
             &self.fluid_boundary,
             &self.boundary.volume,
-            self.settings.rest_density,
+            rho0,
             self.kernel.w_zero(),
-            &mut self.fluid.density,
+            out,
         );
+        if solids {
+            let t = Instant::now();
+            density::mixture_density(
+                &self.phase_density,
+                &self.fluid_solid,
+                &self.skeleton_volume,
+                rho0,
+                &mut self.fluid.density,
+            );
+            density::saturation(
+                &self.fluid.mass,
+                &self.solid_fluid,
+                &self.solid.porosity,
+                &self.solid_volume_sum,
+                rho0,
+                &mut self.solid.saturation,
+            );
+            self.porous_ms += ms_since(t);
+        }
     }
 
     /// Parts 3–4: gravity and the implicit velocity system; returns the CG statistics if a term was active.
     /// Leaves `v*` in the velocity buffer used by the pressure solve.
+    ///
+    /// Terms: viscosity (Eq. 18) if `μ > 0`; drag (Eq. 16) if a porous body has `μ_por > 0` and touches fluid. With
+    /// `coupling: explicit` the drag is evaluated with `v^n` and added as a force before the solve instead.
     pub fn solve_velocities(&mut self, dt: Real) -> Option<implicit::CgStats> {
         let g = self.settings.gravity;
         self.v_star.clear();
         self.v_star
             .extend(self.fluid.velocity.iter().map(|v| v + g * dt));
-        if self.settings.viscosity <= 0.0 {
-            return None;
+        let phase_density = if self.has_solids() {
+            &self.phase_density
+        } else {
+            &self.fluid.density
+        };
+        let t = Instant::now();
+        let drag = (self.solid_drag.iter().any(|&m| m > 0.0) && self.fluid_solid.pair_count() > 0)
+            .then(|| {
+                drag::Drag::new(
+                    self.kernel.support(),
+                    &self.fluid_solid,
+                    &drag::DragInputs {
+                        fluid_position: &self.fluid.position,
+                        fluid_mass: &self.fluid.mass,
+                        fluid_phase_density: phase_density,
+                        solid_position: &self.solid.position,
+                        solid_velocity: &self.solid.velocity,
+                        solid_mass: &self.solid.mass,
+                        solid_density: &self.solid.density,
+                        drag_viscosity: &self.solid_drag,
+                    },
+                )
+            });
+        self.porous_ms += ms_since(t);
+        let visc = (self.settings.viscosity > 0.0).then(|| {
+            viscosity::Viscosity::new(
+                self.settings.viscosity,
+                self.kernel.support(),
+                &self.fluid_fluid,
+                &self.fluid.position,
+                &self.fluid.mass,
+                phase_density,
+            )
+        });
+        let explicit = self.settings.coupling == Coupling::Explicit;
+        if let (Some(d), true) = (&drag, explicit) {
+            // Explicit coupling (Fig. 5): the drag of v^n as a force.
+            let mut f = vec![Vector::<D>::zeros(); self.fluid.len()];
+            d.forces(&self.fluid.velocity, &mut f);
+            for ((v, f), m) in self.v_star.iter_mut().zip(&f).zip(&self.fluid.mass) {
+                *v += f * (dt / m);
+            }
         }
-        let visc = viscosity::Viscosity::new(
-            self.settings.viscosity,
-            self.kernel.support(),
-            &self.fluid_fluid,
-            &self.fluid.position,
-            &self.fluid.mass,
-            &self.fluid.density,
-        );
-        // Warm start v* + Δv of the previous step.
-        let v = &mut self.v_implicit;
-        v.clear();
-        v.extend(
-            self.v_star
-                .iter()
-                .zip(&self.fluid.implicit_dv)
-                .map(|(a, b)| a + b),
-        );
-        let stats = implicit::solve(
-            &self.fluid.mass,
-            &self.v_star,
-            dt,
-            &[&visc],
-            self.settings.velocity.tolerance,
-            self.settings.velocity.max_iterations,
-            &mut self.cg_work,
-            v,
-        );
-        for ((dv, new), old) in self
-            .fluid
-            .implicit_dv
-            .iter_mut()
-            .zip(v.iter())
-            .zip(&self.v_star)
-        {
-            *dv = new - old;
+        let mut terms: Vec<&dyn implicit::VelocityTerm<D>> = Vec::new();
+        if let Some(v) = &visc {
+            terms.push(v);
         }
-        std::mem::swap(&mut self.v_star, &mut self.v_implicit);
-        Some(stats)
+        if let (Some(d), false) = (&drag, explicit) {
+            terms.push(d);
+        }
+        let stats = if terms.is_empty() {
+            None
+        } else {
+            // Warm start v* + Δv of the previous step.
+            let v = &mut self.v_implicit;
+            v.clear();
+            v.extend(
+                self.v_star
+                    .iter()
+                    .zip(&self.fluid.implicit_dv)
+                    .map(|(a, b)| a + b),
+            );
+            let stats = implicit::solve(
+                &self.fluid.mass,
+                &self.v_star,
+                dt,
+                &terms,
+                self.settings.velocity.tolerance,
+                self.settings.velocity.max_iterations,
+                &mut self.cg_work,
+                v,
+            );
+            for ((dv, new), old) in self
+                .fluid
+                .implicit_dv
+                .iter_mut()
+                .zip(v.iter())
+                .zip(&self.v_star)
+            {
+                *dv = new - old;
+            }
+            Some(stats)
+        };
+        // The drag the solids feel: the reaction to the fluid's drag at the velocities the step used.
+        let used = if stats.is_some() && !explicit {
+            &self.v_implicit
+        } else {
+            &self.fluid.velocity
+        };
+        self.body_drag = match &drag {
+            Some(d) => d.reaction_per_body(used, &self.solid.body, self.bodies.len()),
+            None => vec![Vector::<D>::zeros(); self.bodies.len()],
+        };
+        drop(terms);
+        drop(visc);
+        drop(drag);
+        if stats.is_some() {
+            std::mem::swap(&mut self.v_star, &mut self.v_implicit);
+        }
+        stats
     }
 
     /// Part 5: the pressure solve on `v*`; leaves the pressure accelerations for integration.
     pub fn solve_pressure(&mut self, dt: Real) -> pressure::PressureStats {
-        let view = pressure::FluidView {
+        // The solve writes these while it reads the rest of the state: move them out for its duration.
+        let mut p = std::mem::take(&mut self.fluid.pressure);
+        let mut wall_p = std::mem::take(&mut self.boundary.pressure);
+        let mut work = std::mem::take(&mut self.pressure_work);
+        let mut accel = std::mem::take(&mut self.accel);
+        accel.resize(self.fluid.len(), Vector::<D>::zeros());
+        let stats = pressure::solve(
+            &self.pressure_view(&self.v_star),
+            dt,
+            &self.settings.pressure,
+            &mut work,
+            &mut p,
+            &mut wall_p,
+            &mut accel,
+        );
+        self.fluid.pressure = p;
+        self.boundary.pressure = wall_p;
+        self.pressure_work = work;
+        self.accel = accel;
+        stats
+    }
+
+    /// What the fluid does to each porous body after the pressure solve: absorbed volume, saturation, Eq. 17
+    /// buoyancy and the drag of the velocity solve.
+    fn body_stats(&self) -> Vec<BodyStats> {
+        let view = self.pressure_view(&self.fluid.velocity);
+        let buoyancy = pressure::buoyancy_per_body(
+            &view,
+            &self.fluid.pressure,
+            &self.solid.body,
+            self.bodies.len(),
+        );
+        let rho0 = self.settings.rest_density;
+        self.bodies
+            .iter()
+            .enumerate()
+            .map(|(b, body)| {
+                let absorbed = (0..self.fluid.len())
+                    .filter(|&i| body.shape.contains(&self.fluid.position[i]))
+                    .map(|i| self.fluid.mass[i] / rho0)
+                    .sum::<Real>();
+                let (sum, n) = self
+                    .solid
+                    .body
+                    .iter()
+                    .zip(&self.solid.saturation)
+                    .filter(|(&k, _)| k as usize == b)
+                    .fold((0.0, 0usize), |(s, n), (_, &x)| (s + x, n + 1));
+                BodyStats {
+                    absorbed_volume: absorbed,
+                    saturation_mean: sum / n.max(1) as Real,
+                    buoyancy: buoyancy[b].iter().copied().collect(),
+                    drag: self.body_drag[b].iter().copied().collect(),
+                }
+            })
+            .collect()
+    }
+
+    /// The fluid state the pressure solve reads, with fluid velocities `velocity`.
+    fn pressure_view<'a>(&'a self, velocity: &'a [Vector<D>]) -> pressure::FluidView<'a, D> {
+        pressure::FluidView {
             mass: &self.fluid.mass,
             density: &self.fluid.density,
-            velocity: &self.v_star,
+            velocity,
             fluid: &self.fluid_fluid,
             boundary: &self.fluid_boundary,
             boundary_fluid: &self.boundary_fluid,
             boundary_volume: &self.boundary.volume,
+            solid: &self.fluid_solid,
+            skeleton_volume: &self.skeleton_volume,
+            solid_velocity: &self.solid.velocity,
             rest_density: self.settings.rest_density,
-        };
-        self.accel.resize(self.fluid.len(), Vector::<D>::zeros());
-        pressure::solve(
-            &view,
-            dt,
-            &self.settings.pressure,
-            &mut self.pressure_work,
-            &mut self.fluid.pressure,
-            &mut self.boundary.pressure,
-            &mut self.accel,
-        )
+        }
     }
 
     /// Part 6: symplectic Euler.
@@ -430,6 +752,7 @@ impl<const D: usize> Simulation<D> {
     /// Advances the simulation by one time step.
     pub fn step(&mut self) -> Result<StepStats, SimError> {
         let t0 = Instant::now();
+        self.porous_ms = 0.0;
         let dt = self.next_dt();
         self.update_neighbors();
         let t1 = Instant::now();
@@ -439,6 +762,13 @@ impl<const D: usize> Simulation<D> {
         let t3 = Instant::now();
         let pressure = self.solve_pressure(dt);
         let t4 = Instant::now();
+        let bodies = if self.has_solids() {
+            let b = self.body_stats();
+            self.porous_ms += ms_since(t4);
+            b
+        } else {
+            Vec::new()
+        };
         self.integrate(dt);
         self.step += 1;
         self.time += dt;
@@ -456,13 +786,21 @@ impl<const D: usize> Simulation<D> {
             velocity,
             kinetic_energy,
             max_speed,
-            absorbed_volume: 0.0,
+            absorbed_volume: bodies.iter().map(|b| b.absorbed_volume).sum(),
+            saturation_mean: if self.solid.is_empty() {
+                0.0
+            } else {
+                sum_deterministic(self.solid.len(), |k| self.solid.saturation[k])
+                    / self.solid.len() as Real
+            },
+            bodies,
             timing: StepTiming {
                 neighbors_ms: ms(t0, t1),
                 density_ms: ms(t1, t2),
                 velocity_ms: ms(t2, t3),
                 pressure_ms: ms(t3, t4),
                 integrate_ms: ms(t4, t5),
+                porous_ms: self.porous_ms,
                 total_ms: ms(t0, t5),
             },
         })

@@ -10,11 +10,33 @@
 
 use crate::math::Real;
 use crate::output::{write_csv, Recorder, RrdTarget, TableWriter};
+use crate::run::{run, Observer, RunError};
+use crate::scene::Scene;
+use crate::solver::Simulation;
 use anyhow::Context;
 use clap::Parser;
 use polars::prelude::{Column, DataFrame};
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::PathBuf;
+
+/// Checks the config field `dim` (2 or 3).
+pub fn require_dim(dim: usize) -> Result<(), String> {
+    if dim == 2 || dim == 3 {
+        Ok(())
+    } else {
+        Err(format!("config field `dim` must be 2 or 3 (got {dim})"))
+    }
+}
+
+/// Checks that every `(name, value)` is a finite number > 0, naming the first config field that is not.
+pub fn require_positive(fields: &[(&str, Real)]) -> Result<(), String> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((name, v)) => Err(format!(
+            "config field `{name}` must be a finite number > 0 (got {v})"
+        )),
+        None => Ok(()),
+    }
+}
 
 /// Command-line flags shared by every study.
 #[derive(Parser, Debug, Clone)]
@@ -251,6 +273,60 @@ impl Study {
             let path = format!("analysis/{name}_{suffix}");
             if let Err(e) = self.recorder.log_line(&path, sim_time, points, color) {
                 eprintln!("{}: could not record {path}: {e:#}", self.name);
+            }
+        }
+    }
+
+    /// Builds and runs the simulation of `scene` as case `case` to its end time, with the study's tables and
+    /// recording and the study's own `observers`. Returns the final state, or `None` after recording why the case
+    /// could not run (a scene error or an instability: a failed check, the outputs flushed).
+    pub fn simulate<const D: usize>(
+        &mut self,
+        case: &str,
+        scene: &Scene,
+        observers: &mut [&mut dyn Observer<D>],
+    ) -> Option<Simulation<D>> {
+        let mut sim = match Simulation::<D>::from_scene(scene) {
+            Ok(s) => s,
+            Err(e) => {
+                self.record_unstable(case, &format!("scene error: {e}"));
+                return None;
+            }
+        };
+        println!(
+            "{}: case {case}: {} fluid, {} solid, {} boundary particles",
+            self.name,
+            sim.fluid().len(),
+            sim.solid().len(),
+            sim.boundary().len()
+        );
+        self.recorder.set_case(case, 1.0 / 30.0);
+        self.tables.set_case(case);
+        let started = std::time::Instant::now();
+        let result = {
+            let mut all: Vec<&mut dyn Observer<D>> = Vec::with_capacity(observers.len() + 2);
+            for o in observers.iter_mut() {
+                all.push(&mut **o);
+            }
+            all.push(&mut self.tables);
+            all.push(&mut self.recorder);
+            run(&mut sim, scene.end_time, &mut all, None)
+        };
+        println!(
+            "{}: case {case}: {} steps in {:.1} s wall",
+            self.name,
+            sim.step_count(),
+            started.elapsed().as_secs_f64()
+        );
+        match result {
+            Ok(_) => Some(sim),
+            Err(RunError::Unstable(e)) => {
+                self.record_unstable(case, &e.to_string());
+                None
+            }
+            Err(e) => {
+                self.record_unstable(case, &format!("output failed: {e}"));
+                None
             }
         }
     }

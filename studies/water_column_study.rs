@@ -10,12 +10,12 @@
 //!     open, so a constant time shift `|ΔT| ≤ 0.2` is fitted and reported.
 
 use porous_sph::math::{max_along, Real};
-use porous_sph::run::{run, Observer, RunError};
+use porous_sph::run::Observer;
 use porous_sph::scene::{
     Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{Study, StudyConfig};
+use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "water_column_study";
@@ -97,13 +97,8 @@ impl StudyConfig for Config {
     }
 
     fn validate(&self) -> Result<(), String> {
-        if self.dim != 2 && self.dim != 3 {
-            return Err(format!(
-                "config field `dim` must be 2 or 3 (got {})",
-                self.dim
-            ));
-        }
-        for (name, v) in [
+        require_dim(self.dim)?;
+        require_positive(&[
             ("particle_radius", self.particle_radius),
             ("column_width", self.column_width),
             ("column_height", self.column_height),
@@ -113,13 +108,7 @@ impl StudyConfig for Config {
             ("rest_pressure_tolerance", self.rest_pressure_tolerance),
             ("cfl", self.cfl),
             ("max_dt", self.max_dt),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!(
-                    "config field `{name}` must be a finite number > 0 (got {v})"
-                ));
-            }
-        }
+        ])?;
         if self.tank_length < 2.0 * self.column_width {
             return Err(format!(
                 "config field `tank_length` must be at least 2 × column_width = {} (got {})",
@@ -169,6 +158,8 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
             max: tank_max,
             open_top: true,
         })],
+        porous_bodies: Vec::new(),
+        coupling: Default::default(),
         stability: Default::default(),
         output: Default::default(),
     }
@@ -201,56 +192,6 @@ impl<const D: usize> Observer<D> for Probe {
     }
 }
 
-fn simulate<const D: usize>(
-    study: &mut Study,
-    case: &str,
-    scene: &Scene,
-    probe: &mut Probe,
-) -> Option<Simulation<D>> {
-    let mut sim = match Simulation::<D>::from_scene(scene) {
-        Ok(s) => s,
-        Err(e) => {
-            study.record_unstable(case, &format!("scene error: {e}"));
-            return None;
-        }
-    };
-    println!(
-        "{STUDY}: case {case}: {} fluid particles, {} boundary particles",
-        sim.fluid().len(),
-        sim.boundary().len()
-    );
-    study.recorder.set_case(case, 1.0 / 30.0);
-    study.tables.set_case(case);
-    let started = std::time::Instant::now();
-    let result = {
-        let Study {
-            recorder, tables, ..
-        } = study;
-        run(
-            &mut sim,
-            scene.end_time,
-            &mut [probe, tables, recorder],
-            None,
-        )
-    };
-    println!(
-        "{STUDY}: case {case}: {} steps in {:.1} s wall",
-        sim.step_count(),
-        started.elapsed().as_secs_f64()
-    );
-    match result {
-        Ok(_) => Some(sim),
-        Err(RunError::Unstable(e)) => {
-            study.record_unstable(case, &e.to_string());
-            None
-        }
-        Err(e) => {
-            study.record_unstable(case, &format!("output failed: {e}"));
-            None
-        }
-    }
-}
-
 fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let case = "hydrostatic";
     let scene = scene(
@@ -261,7 +202,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
         c.rest_pressure_tolerance,
     );
     let mut probe = Probe::default();
-    let Some(sim) = simulate::<D>(study, case, &scene, &mut probe) else {
+    let Some(sim) = study.simulate::<D>(case, &scene, &mut [&mut probe]) else {
         return;
     };
     let f = sim.fluid();
@@ -384,7 +325,10 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
     let end = (T_MAX + SHIFT_LIMIT + 0.05) * time_unit;
     let scene = scene(c, c.tank_length, end, c.viscosity, c.pressure_tolerance);
     let mut probe = Probe::default();
-    if simulate::<D>(study, case, &scene, &mut probe).is_none() {
+    if study
+        .simulate::<D>(case, &scene, &mut [&mut probe])
+        .is_none()
+    {
         return;
     }
     let z = |tt: Real, shift: Real| front_at(&probe.front, (tt + shift).max(0.0) * time_unit) / a;

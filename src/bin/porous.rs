@@ -131,7 +131,13 @@ fn check(path: &std::path::Path) -> ExitCode {
             D, scene.particle_radius, scene.end_time
         );
         println!("  fluid particles:    {}", sim.fluid().len());
-        println!("  solid particles:    0");
+        println!("  solid particles:    {}", sim.solid().len());
+        for (k, b) in sim.bodies().iter().enumerate() {
+            println!(
+                "    porous_bodies[{k}]: {} particles, porosity {}, solid density {} kg/m³, drag {} Pa·s, volume {:.4e}",
+                b.particles, b.porosity, b.solid_density, b.drag, b.volume
+            );
+        }
         println!("  boundary particles: {}", sim.boundary().len());
         println!(
             "  memory estimate:    {:.1} MiB",
@@ -226,9 +232,10 @@ fn run_scene<const D: usize>(
         started: Instant::now(),
     };
     println!(
-        "porous: {}D scene {name}: {} fluid, {} boundary particles; writing to {}",
+        "porous: {}D scene {name}: {} fluid, {} solid, {} boundary particles; writing to {}",
         D,
         sim.fluid().len(),
+        sim.solid().len(),
         sim.boundary().len(),
         out.display()
     );

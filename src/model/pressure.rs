@@ -85,13 +85,19 @@ pub struct FluidView<'a, const D: usize> {
     pub boundary_fluid: &'a NeighborList<D>,
     /// Akinci wall volumes.
     pub boundary_volume: &'a [Real],
+    /// Fluid–solid neighbours with cached kernel values (empty lists without porous bodies).
+    pub solid: &'a NeighborList<D>,
+    /// Skeleton volumes `(1 − φ_k) V_k` of the solid particles.
+    pub skeleton_volume: &'a [Real],
+    /// Solid velocities (fixed during the fluid's pressure solve).
+    pub solid_velocity: &'a [Vector<D>],
     /// `ρ_f⁰`.
     pub rest_density: Real,
 }
 
 impl<const D: usize> FluidView<'_, D> {
     /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and wall pressures `wall_p`, with
-    /// `boundary_grad_i = Σ_b m_b ∇W_ib` precomputed for the step.
+    /// `boundary_grad_i = Σ_b m_b ∇W_ib + Σ_k ρ_f⁰ (1 − φ_k) V_k ∇W_ik` precomputed for the step.
     fn accelerations(
         &self,
         p_over_rho2: &[Real],
@@ -169,6 +175,14 @@ pub fn solve<const D: usize>(
                     * (rho0 * fluid.boundary_volume[fluid.boundary.index(k)]);
             }
             div += v[i].dot(&gb);
+            // Porous skeleton, Eq. 6 and Eq. 7: treated like boundary samples of mass ρ_f⁰ (1 − φ_k) V_k with the
+            // one-sided (factor 1) pressure term; it joins g_i, so the diagonal and `Ap` include it unchanged.
+            for p in fluid.solid.range(i) {
+                let k = fluid.solid.index(p);
+                let gs = fluid.solid.grad_w(p) * (rho0 * fluid.skeleton_volume[k]);
+                div += (v[i] - fluid.solid_velocity[k]).dot(&gs);
+                gb += gs;
+            }
             *bg = gb;
             let rho = fluid.density[i];
             *s = rho0 - (rho + dt * div);
@@ -309,4 +323,28 @@ pub fn solve<const D: usize>(
         .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
     fluid.accelerations(&work.p_over_rho2, wall_p, &work.boundary_grad, accel_out);
     stats
+}
+
+/// Eq. 17: the pressure force of the fluid on each solid particle, `f_k = −(1 − φ_k) V_k Σ_i m_i (p_i ρ_f⁰/ρ̃_i²)
+/// ∇W_ki`, the exact reaction of the skeleton term of Eq. 7 (so the pair forces cancel). Summed per body.
+pub fn buoyancy_per_body<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    pressure: &[Real],
+    body: &[u32],
+    bodies: usize,
+) -> Vec<Vector<D>> {
+    let mut out = vec![Vector::<D>::zeros(); bodies];
+    let rho0 = fluid.rest_density;
+    for (i, pi) in pressure.iter().enumerate() {
+        let q = fluid.mass[i] * pi * rho0 / (fluid.density[i] * fluid.density[i]);
+        if q == 0.0 {
+            continue;
+        }
+        for p in fluid.solid.range(i) {
+            let k = fluid.solid.index(p);
+            // ∇W_ki = −∇W_ik.
+            out[body[k] as usize] += fluid.solid.grad_w(p) * (fluid.skeleton_volume[k] * q);
+        }
+    }
+    out
 }

@@ -7,6 +7,7 @@
 //! |----------------------------------|----------------------------------------------------------------|
 //! | `boundary`                       | static wall samples, grey, logged once per case                |
 //! | `fluid`                          | fluid particles every frame interval, coloured by density      |
+//! | `solid`                          | porous solid particles every frame, yellow (dry) → red (saturated) |
 //! | `solver/pressure/iterations`     | pressure (IISPH) iterations per step                           |
 //! | `solver/pressure/density_error`  | average predicted density error after the pressure solve       |
 //! | `solver/cg/iterations`           | implicit velocity solve (CG) iterations, when the scene has one |
@@ -72,6 +73,25 @@ const BOUNDARY_RADIUS_3D: f32 = 0.25;
 /// Draw orders in 2D views: walls below the fluid, overlays on top.
 const BOUNDARY_DRAW_ORDER: f32 = 10.0;
 const FLUID_DRAW_ORDER: f32 = 20.0;
+const SOLID_DRAW_ORDER: f32 = 15.0;
+/// Solid colours: dry (saturation 0) and saturated (1).
+const DRY_COLOR: [u8; 3] = [245, 205, 50];
+const SATURATED_COLOR: [u8; 3] = [200, 30, 30];
+
+/// Colour of a solid particle of saturation `s` (Eq. 12): yellow when dry, red when saturated, linear between.
+pub(crate) fn saturation_color(s: Real) -> [u8; 3] {
+    let s = if s.is_finite() {
+        s.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mix = |a: u8, b: u8| (a as Real + s * (b as Real - a as Real)).round() as u8;
+    [
+        mix(DRY_COLOR[0], SATURATED_COLOR[0]),
+        mix(DRY_COLOR[1], SATURATED_COLOR[1]),
+        mix(DRY_COLOR[2], SATURATED_COLOR[2]),
+    ]
+}
 const OVERLAY_DRAW_ORDER: f32 = 30.0;
 
 /// The density colour ramp: `(ρ/ρ₀ − 1, sRGB)` control points, linearly interpolated, clamped at both ends.
@@ -429,12 +449,30 @@ impl Recorder {
             .context("sending the blueprint")
     }
 
-    /// Logs the fluid particles of `sim` at the current time.
+    /// Logs the fluid (and the porous solid) particles of `sim` at the current time. The fluid is coloured by the
+    /// density of Eq. 4, the one the pressure solve drives to `ρ_f⁰` in and out of pores, so its colour shows
+    /// compression errors everywhere (the fluid-phase density of Eq. 1 is `φ ρ_f⁰` in every wet pore by design).
     fn log_fluid<const D: usize>(
         &self,
         rec: &RecordingStream,
         sim: &Simulation<D>,
     ) -> anyhow::Result<()> {
+        let solid = sim.solid();
+        if !solid.is_empty() {
+            let colors = solid.saturation.iter().map(|&s| {
+                let c = saturation_color(s);
+                Color::from_rgb(c[0], c[1], c[2])
+            });
+            log_points(
+                rec,
+                &self.entity("solid"),
+                &solid.position,
+                colors,
+                sim.settings().particle_radius as f32,
+                SOLID_DRAW_ORDER,
+                false,
+            )?;
+        }
         let fluid = sim.fluid();
         let rest = sim.settings().rest_density;
         let colors = fluid.density.iter().map(|&rho| {
@@ -615,6 +653,16 @@ mod tests {
     const SCENE: &str = r#"{"dim":2,"particle_radius":0.02,"end_time":0.01,
         "fluid_blocks":[{"min":[0,0],"max":[0.2,0.2]}],
         "boundaries":[{"tank":{"min":[0,0],"max":[0.4,0.4],"open_top":true}}]}"#;
+
+    #[test]
+    fn saturation_colors_run_from_yellow_to_red() {
+        assert_eq!(saturation_color(0.0), DRY_COLOR);
+        assert_eq!(saturation_color(1.0), SATURATED_COLOR);
+        assert_eq!(saturation_color(2.0), SATURATED_COLOR);
+        assert_eq!(saturation_color(Real::NAN), DRY_COLOR);
+        let half = saturation_color(0.5);
+        assert!(half[1] < DRY_COLOR[1] && half[1] > SATURATED_COLOR[1]);
+    }
 
     #[test]
     fn density_colors_follow_the_ramp() {

@@ -32,7 +32,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 20] = [
+pub const STEP_COLUMNS: [&str; 22] = [
     "case",
     "step",
     "time",
@@ -47,11 +47,13 @@ pub const STEP_COLUMNS: [&str; 20] = [
     "kinetic_energy",
     "max_speed",
     "absorbed_volume",
+    "saturation_mean",
     "neighbors_ms",
     "density_ms",
     "velocity_ms",
     "pressure_ms",
     "integrate_ms",
+    "porous_ms",
     "wall_ms",
 ];
 
@@ -59,8 +61,21 @@ pub const STEP_COLUMNS: [&str; 20] = [
 pub const RESIDUAL_COLUMNS: [&str; 5] = ["case", "step", "solver", "iteration", "residual"];
 
 /// The columns of `particles.parquet`.
-pub const PARTICLE_COLUMNS: [&str; 13] = [
-    "case", "step", "time", "phase", "id", "x", "y", "z", "vx", "vy", "vz", "density", "pressure",
+pub const PARTICLE_COLUMNS: [&str; 14] = [
+    "case",
+    "step",
+    "time",
+    "phase",
+    "id",
+    "x",
+    "y",
+    "z",
+    "vx",
+    "vy",
+    "vz",
+    "density",
+    "pressure",
+    "saturation",
 ];
 
 /// Writes `df` as CSV with a header to `path` (replacing it).
@@ -121,11 +136,13 @@ struct StepRows {
     kinetic_energy: Vec<Real>,
     max_speed: Vec<Real>,
     absorbed_volume: Vec<Real>,
+    saturation_mean: Vec<Real>,
     neighbors_ms: Vec<Real>,
     density_ms: Vec<Real>,
     velocity_ms: Vec<Real>,
     pressure_ms: Vec<Real>,
     integrate_ms: Vec<Real>,
+    porous_ms: Vec<Real>,
     wall_ms: Vec<Real>,
 }
 
@@ -153,12 +170,14 @@ impl StepRows {
         self.kinetic_energy.push(s.kinetic_energy);
         self.max_speed.push(s.max_speed);
         self.absorbed_volume.push(s.absorbed_volume);
+        self.saturation_mean.push(s.saturation_mean);
         let t = &s.timing;
         self.neighbors_ms.push(t.neighbors_ms);
         self.density_ms.push(t.density_ms);
         self.velocity_ms.push(t.velocity_ms);
         self.pressure_ms.push(t.pressure_ms);
         self.integrate_ms.push(t.integrate_ms);
+        self.porous_ms.push(t.porous_ms);
         self.wall_ms.push(t.total_ms);
     }
 
@@ -180,12 +199,14 @@ impl StepRows {
             Column::new(c[11].into(), &self.kinetic_energy[from..]),
             Column::new(c[12].into(), &self.max_speed[from..]),
             Column::new(c[13].into(), &self.absorbed_volume[from..]),
-            Column::new(c[14].into(), &self.neighbors_ms[from..]),
-            Column::new(c[15].into(), &self.density_ms[from..]),
-            Column::new(c[16].into(), &self.velocity_ms[from..]),
-            Column::new(c[17].into(), &self.pressure_ms[from..]),
-            Column::new(c[18].into(), &self.integrate_ms[from..]),
-            Column::new(c[19].into(), &self.wall_ms[from..]),
+            Column::new(c[14].into(), &self.saturation_mean[from..]),
+            Column::new(c[15].into(), &self.neighbors_ms[from..]),
+            Column::new(c[16].into(), &self.density_ms[from..]),
+            Column::new(c[17].into(), &self.velocity_ms[from..]),
+            Column::new(c[18].into(), &self.pressure_ms[from..]),
+            Column::new(c[19].into(), &self.integrate_ms[from..]),
+            Column::new(c[20].into(), &self.porous_ms[from..]),
+            Column::new(c[21].into(), &self.wall_ms[from..]),
         ])
     }
 }
@@ -231,32 +252,47 @@ impl ResidualRows {
     }
 }
 
-/// The particle snapshot of `sim` as a data frame with the columns of [`PARTICLE_COLUMNS`].
+/// The particle snapshot of `sim` as a data frame with the columns of [`PARTICLE_COLUMNS`]: fluid rows (density of
+/// Eq. 4, saturation null), then solid rows (density of Eq. 3, pore pressure, saturation of Eq. 12).
 fn particle_frame<const D: usize>(case: &str, sim: &Simulation<D>) -> PolarsResult<DataFrame> {
     let f = sim.fluid();
-    let n = f.len();
-    let component = |v: &[crate::math::Vector<D>], k: usize| -> Vec<Real> {
-        if k < D {
-            v.iter().map(|x| x[k]).collect()
-        } else {
-            vec![0.0; n]
-        }
-    };
+    let s = sim.solid();
+    let n = f.len() + s.len();
+    let component =
+        |a: &[crate::math::Vector<D>], b: &[crate::math::Vector<D>], k: usize| -> Vec<Real> {
+            if k < D {
+                a.iter().chain(b).map(|x| x[k]).collect()
+            } else {
+                vec![0.0; n]
+            }
+        };
+    let join = |a: &[Real], b: &[Real]| -> Vec<Real> { a.iter().chain(b).copied().collect() };
+    let phase: Vec<&str> = std::iter::repeat_n(crate::particles::Phase::Fluid.name(), f.len())
+        .chain(std::iter::repeat_n(
+            crate::particles::Phase::Solid.name(),
+            s.len(),
+        ))
+        .collect();
+    let id: Vec<u32> = f.id.iter().chain(&s.id).copied().collect();
+    let saturation: Vec<Option<Real>> = std::iter::repeat_n(None, f.len())
+        .chain(s.saturation.iter().map(|&x| Some(x)))
+        .collect();
     let c = PARTICLE_COLUMNS;
     DataFrame::new_infer_height(vec![
         StringChunked::full(c[0].into(), case, n).into_column(),
         UInt64Chunked::full(c[1].into(), sim.step_count(), n).into_column(),
         Float64Chunked::full(c[2].into(), sim.time(), n).into_column(),
-        StringChunked::full(c[3].into(), crate::particles::Phase::Fluid.name(), n).into_column(),
-        Column::new(c[4].into(), &f.id),
-        Column::new(c[5].into(), component(&f.position, 0)),
-        Column::new(c[6].into(), component(&f.position, 1)),
-        Column::new(c[7].into(), component(&f.position, 2)),
-        Column::new(c[8].into(), component(&f.velocity, 0)),
-        Column::new(c[9].into(), component(&f.velocity, 1)),
-        Column::new(c[10].into(), component(&f.velocity, 2)),
-        Column::new(c[11].into(), &f.density),
-        Column::new(c[12].into(), &f.pressure),
+        Column::new(c[3].into(), phase),
+        Column::new(c[4].into(), id),
+        Column::new(c[5].into(), component(&f.position, &s.position, 0)),
+        Column::new(c[6].into(), component(&f.position, &s.position, 1)),
+        Column::new(c[7].into(), component(&f.position, &s.position, 2)),
+        Column::new(c[8].into(), component(&f.velocity, &s.velocity, 0)),
+        Column::new(c[9].into(), component(&f.velocity, &s.velocity, 1)),
+        Column::new(c[10].into(), component(&f.velocity, &s.velocity, 2)),
+        Column::new(c[11].into(), join(&f.density, &s.density)),
+        Column::new(c[12].into(), join(&f.pressure, &s.pressure)),
+        Column::new(c[13].into(), saturation),
     ])
 }
 

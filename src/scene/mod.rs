@@ -17,7 +17,8 @@ mod sampling;
 mod validate;
 
 pub use sampling::{
-    lattice_volume, sample_boundaries, sample_fluid, wall_offset, FluidSample, BOUNDARY_LAYERS,
+    lattice_volume, sample_boundaries, sample_fluid, sample_solids, wall_offset, FluidSample,
+    SolidSample, BOUNDARY_LAYERS,
 };
 
 use crate::math::Real;
@@ -88,6 +89,12 @@ pub struct Scene {
     /// Static walls and containers.
     #[serde(default)]
     pub boundaries: Vec<Boundary>,
+    /// Porous solid bodies (MODEL.md Sec. 3.1), overlapping with the fluid; none means a fluid-only scene.
+    #[serde(default)]
+    pub porous_bodies: Vec<PorousBody>,
+    /// How the fluid–solid coupling forces (drag, adhesion) enter the step.
+    #[serde(default)]
+    pub coupling: Coupling,
     /// Stability guard.
     #[serde(default)]
     pub stability: StabilitySettings,
@@ -226,6 +233,71 @@ pub struct BoxShape {
     pub min: Vec<Real>,
     /// Upper corner.
     pub max: Vec<Real>,
+}
+
+/// A region of space: the shape of a porous body.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Shape {
+    /// The axis-aligned box `[min, max]`.
+    Box(BoxShape),
+    /// A ball (a disc in 2D).
+    Sphere {
+        /// Centre in metres.
+        center: Vec<Real>,
+        /// Radius in metres.
+        radius: Real,
+    },
+    /// A simple polygon in the plane of the first and the last axis (x–y in 2D, x–z in 3D), for example a dam's
+    /// cross-section; in 3D a prism extruded over `extent` along the second axis.
+    Polygon {
+        /// Corners `[x, height]` in order (either orientation), at least 3.
+        vertices: Vec<[Real; 2]>,
+        /// 3D only: the range `[min, max]` along the second axis.
+        #[serde(default)]
+        extent: Option<[Real; 2]>,
+    },
+}
+
+/// How a porous body moves.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyKind {
+    /// Never moves (a dam, a filter): no solid velocities, no solid pressure solve.
+    #[default]
+    Fixed,
+}
+
+/// A porous solid body (MODEL.md "Sampling and masses", Sec. 3.1–3.3).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PorousBody {
+    /// The region the body fills; sampled on the fluid lattice (spacing `2r`).
+    pub shape: Shape,
+    /// Porosity `φ` in `[0, 1)`: the pore fraction of the body's volume.
+    pub porosity: Real,
+    /// Rest density `ρ_s⁰` of the solid material itself (without pores) in kg/m³.
+    pub solid_density: Real,
+    /// How the body moves.
+    #[serde(default)]
+    pub kind: BodyKind,
+    /// Drag viscosity `μ_por` of Eq. 16 in Pa·s; 0 switches the drag term off.
+    #[serde(default)]
+    pub drag: Real,
+    /// Start with the pores full of fluid at rest density (the pore fluid is sampled with the body).
+    #[serde(default)]
+    pub saturated: bool,
+}
+
+/// The treatment of the coupling forces (MODEL.md Sec. 3.3, Fig. 5).
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Coupling {
+    /// In the implicit velocity system of Eq. 23, with `v^{n+1}` (the paper's method).
+    #[default]
+    Implicit,
+    /// Evaluated with `v^n` and added as an explicit force (kept for comparison; unstable for strong drag).
+    Explicit,
 }
 
 /// When a run counts as unstable.

@@ -15,7 +15,7 @@
 //!   is at rest density ([`wall_offset`], δ ≈ 0.1 r, found by bisection for the kernel at hand). The walls' faces
 //!   move by δ; this is the gap the fluid would settle to anyway.
 
-use super::{Boundary, Scene};
+use super::{Boundary, PorousBody, Scene, Shape};
 use crate::kernel::CubicSpline;
 use crate::math::{Real, Vector};
 
@@ -33,6 +33,16 @@ pub struct FluidSample<const D: usize> {
 
 /// Calls `f` for every lattice point `lo + r + k·2r` with all components `≤ hi − r` (within rounding).
 fn lattice<const D: usize>(lo: &[Real], hi: &[Real], r: Real, mut f: impl FnMut(Vector<D>)) {
+    indexed_lattice::<D>(lo, hi, r, |x, _| f(x));
+}
+
+/// [`lattice`], also passing the lattice index `k` of each point.
+fn indexed_lattice<const D: usize>(
+    lo: &[Real],
+    hi: &[Real],
+    r: Real,
+    mut f: impl FnMut(Vector<D>, &[i64]),
+) {
     let s = 2.0 * r;
     let counts: Vec<i64> = (0..D)
         .map(|d| (((hi[d] - lo[d]) / s) + 1e-6).floor().max(0.0) as i64)
@@ -42,7 +52,10 @@ fn lattice<const D: usize>(lo: &[Real], hi: &[Real], r: Real, mut f: impl FnMut(
     }
     let mut k = vec![0i64; D];
     loop {
-        f(Vector::<D>::from_fn(|d, _| lo[d] + r + k[d] as Real * s));
+        f(
+            Vector::<D>::from_fn(|d, _| lo[d] + r + k[d] as Real * s),
+            &k,
+        );
         let mut d = 0;
         loop {
             k[d] += 1;
@@ -143,11 +156,147 @@ pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
             .map(Vector::<D>::from_column_slice)
             .unwrap_or_else(Vector::<D>::zeros);
         lattice::<D>(&b.min, &b.max, scene.particle_radius, |x| {
+            if !scene.porous_bodies.iter().any(|p| p.shape.contains(&x)) {
+                out.position.push(x);
+                out.velocity.push(v);
+            }
+        });
+    }
+    for body in scene.porous_bodies.iter().filter(|b| b.saturated) {
+        for x in pore_fluid::<D>(body, scene.particle_radius) {
             out.position.push(x);
-            out.velocity.push(v);
+            out.velocity.push(Vector::<D>::zeros());
+        }
+    }
+    out
+}
+
+/// Solid particles of all porous bodies, in body order.
+#[derive(Clone, Debug, Default)]
+pub struct SolidSample<const D: usize> {
+    /// Positions.
+    pub position: Vec<Vector<D>>,
+    /// Index of the body (into `Scene::porous_bodies`) of each particle.
+    pub body: Vec<u32>,
+}
+
+/// Calls `f` with the lattice points (spacing `2r`, starting `r` inside the shape's bounding box) whose centres lie
+/// inside the shape, and their lattice indices.
+fn shape_lattice<const D: usize>(shape: &Shape, r: Real, mut f: impl FnMut(Vector<D>, &[i64])) {
+    let (lo, hi) = shape.bounds(D);
+    indexed_lattice::<D>(&lo, &hi, r, |x, k| {
+        if shape.contains(&x) {
+            f(x, k)
+        }
+    });
+}
+
+/// Solid particles of every porous body: the body's shape sampled on the fluid lattice. Their volumes (pores
+/// included) are [`lattice_volume`], so that `Σ_l V_l W_kl = 1` inside a body (MODEL.md "Sampling and masses").
+pub fn sample_solids<const D: usize>(scene: &Scene) -> SolidSample<D> {
+    let mut out = SolidSample::default();
+    for (k, b) in scene.porous_bodies.iter().enumerate() {
+        shape_lattice::<D>(&b.shape, scene.particle_radius, |x, _| {
+            out.position.push(x);
+            out.body.push(k as u32);
         });
     }
     out
+}
+
+/// The fluid that fills the pores of a saturated body: `round(φ N)` of the body's `N` lattice points, chosen by a
+/// low-discrepancy (Weyl) sequence over the lattice index so that they spread evenly. With fluid volume `V_f` equal
+/// to the solid volume, this is exactly `φ` times the body's volume of water, at rest density by Eq. 4.
+fn pore_fluid<const D: usize>(body: &PorousBody, r: Real) -> Vec<Vector<D>> {
+    // Irrational steps (powers of the inverse of the plastic number's 3D generalisation), one per axis.
+    const STEP: [Real; 3] = [
+        0.819_172_513_396_164_4,
+        0.671_043_606_703_789_2,
+        0.549_700_477_901_970_4,
+    ];
+    let mut points: Vec<(Real, Vector<D>)> = Vec::new();
+    shape_lattice::<D>(&body.shape, r, |x, k| {
+        let u: Real = k
+            .iter()
+            .zip(STEP)
+            .map(|(&k, a)| k as Real * a)
+            .sum::<Real>()
+            + 0.5;
+        points.push((u - u.floor(), x));
+    });
+    let keep = (body.porosity * points.len() as Real).round() as usize;
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut chosen: Vec<Vector<D>> = points.into_iter().take(keep).map(|(_, x)| x).collect();
+    // Back into lattice order, so that the sampling is independent of the sort's tie-breaking.
+    chosen.sort_by(|a, b| {
+        (0..D)
+            .rev()
+            .map(|d| a[d].total_cmp(&b[d]))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    chosen
+}
+
+impl Shape {
+    /// The bounding box `(min, max)` of the shape in `dim` dimensions.
+    pub fn bounds(&self, dim: usize) -> (Vec<Real>, Vec<Real>) {
+        match self {
+            Shape::Box(b) => (b.min.clone(), b.max.clone()),
+            Shape::Sphere { center, radius } => (
+                center.iter().map(|c| c - radius).collect(),
+                center.iter().map(|c| c + radius).collect(),
+            ),
+            Shape::Polygon { vertices, extent } => {
+                let mut lo = vec![Real::INFINITY; dim];
+                let mut hi = vec![Real::NEG_INFINITY; dim];
+                for v in vertices {
+                    for (axis, c) in [(0, v[0]), (dim - 1, v[1])] {
+                        lo[axis] = lo[axis].min(c);
+                        hi[axis] = hi[axis].max(c);
+                    }
+                }
+                if dim == 3 {
+                    let e = extent.unwrap_or([0.0, 0.0]);
+                    lo[1] = e[0];
+                    hi[1] = e[1];
+                }
+                (lo, hi)
+            }
+        }
+    }
+
+    /// Whether the point `x` lies inside the shape (boundary points count as inside for boxes).
+    pub fn contains<const D: usize>(&self, x: &Vector<D>) -> bool {
+        match self {
+            Shape::Box(b) => (0..D).all(|d| x[d] >= b.min[d] && x[d] <= b.max[d]),
+            Shape::Sphere { center, radius } => {
+                (0..D).map(|d| (x[d] - center[d]).powi(2)).sum::<Real>() <= radius * radius
+            }
+            Shape::Polygon { vertices, extent } => {
+                if D == 3 {
+                    let e = extent.unwrap_or([0.0, 0.0]);
+                    if x[1] < e[0] || x[1] > e[1] {
+                        return false;
+                    }
+                }
+                // Even–odd rule in the (x, height) plane.
+                let (px, py) = (x[0], x[D - 1]);
+                let mut inside = false;
+                let n = vertices.len();
+                for a in 0..n {
+                    let (p, q) = (vertices[a], vertices[(a + n - 1) % n]);
+                    if (p[1] > py) != (q[1] > py) {
+                        let t = (py - p[1]) / (q[1] - p[1]);
+                        if px < p[0] + t * (q[0] - p[0]) {
+                            inside = !inside;
+                        }
+                    }
+                }
+                inside
+            }
+        }
+    }
 }
 
 /// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`]);

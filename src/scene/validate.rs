@@ -1,6 +1,6 @@
 //! Range checks for every scene value, each error naming the field and the allowed range.
 
-use super::{Boundary, Scene, SceneError, TimeStep};
+use super::{Boundary, Scene, SceneError, Shape, TimeStep};
 use crate::math::Real;
 
 /// Largest number of particles a scene may create (a guard against a radius typo that would exhaust memory).
@@ -74,6 +74,80 @@ fn inside(min: &[Real], max: &[Real], outer_min: &[Real], outer_max: &[Real], to
 
 fn overlaps(min: &[Real], max: &[Real], other_min: &[Real], other_max: &[Real], tol: Real) -> bool {
     (0..min.len()).all(|d| min[d] < other_max[d] - tol && max[d] > other_min[d] + tol)
+}
+
+/// Checks a porous body's shape: finite coordinates with `dim` components, room for a particle.
+fn shape(field: &str, shape: &Shape, dim: usize, spacing: Real) -> Result<(), SceneError> {
+    match shape {
+        Shape::Box(b) => box_corners(&format!("{field}.box"), &b.min, &b.max, dim, spacing),
+        Shape::Sphere { center, radius } => {
+            vector(&format!("{field}.sphere.center"), center, dim)?;
+            if !(radius.is_finite() && *radius >= 0.5 * spacing) {
+                return Err(SceneError::invalid(
+                    format!("{field}.sphere.radius"),
+                    format!(
+                        "must be at least the particle radius r = {} (got {radius})",
+                        0.5 * spacing
+                    ),
+                ));
+            }
+            Ok(())
+        }
+        Shape::Polygon { vertices, extent } => {
+            let f = format!("{field}.polygon");
+            if vertices.len() < 3 {
+                return Err(SceneError::invalid(
+                    format!("{f}.vertices"),
+                    format!("needs at least 3 corners (got {})", vertices.len()),
+                ));
+            }
+            if let Some(v) = vertices.iter().flatten().find(|v| !v.is_finite()) {
+                return Err(SceneError::invalid(
+                    format!("{f}.vertices"),
+                    format!("coordinates must be finite (got {v})"),
+                ));
+            }
+            let n = vertices.len();
+            let area = 0.5
+                * (0..n)
+                    .map(|a| {
+                        let (p, q) = (vertices[a], vertices[(a + 1) % n]);
+                        p[0] * q[1] - q[0] * p[1]
+                    })
+                    .sum::<Real>()
+                    .abs();
+            if area < spacing * spacing {
+                return Err(SceneError::invalid(
+                    format!("{f}.vertices"),
+                    format!(
+                        "enclose an area of {area:.3e} m², less than one particle cell (2r)² = {:.3e} m²",
+                        spacing * spacing
+                    ),
+                ));
+            }
+            match (dim, extent) {
+                (2, None) => Ok(()),
+                (2, Some(_)) => Err(SceneError::invalid(
+                    format!("{f}.extent"),
+                    "is for 3D prisms only; leave it out in 2D",
+                )),
+                (_, None) => Err(SceneError::invalid(
+                    format!("{f}.extent"),
+                    "is required in 3D: the range [min, max] of the prism along the second axis",
+                )),
+                (_, Some(e)) => {
+                    if e.iter().all(|x| x.is_finite()) && e[1] - e[0] >= spacing * (1.0 - 1e-9) {
+                        Ok(())
+                    } else {
+                        Err(SceneError::invalid(
+                            format!("{f}.extent"),
+                            format!("must be finite with max − min ≥ 2r = {spacing} (got {e:?})"),
+                        ))
+                    }
+                }
+            }
+        }
+    }
 }
 
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
@@ -232,6 +306,59 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 if overlaps(&b.min, &b.max, &o.min, &o.max, tol) {
                     return Err(SceneError::invalid(
                         field,
+                        format!(
+                            "overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})",
+                            o.min, o.max
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    // Porous bodies.
+    for (k, b) in s.porous_bodies.iter().enumerate() {
+        let field = format!("porous_bodies[{k}]");
+        if !(b.porosity.is_finite() && (0.0..1.0).contains(&b.porosity)) {
+            return Err(SceneError::invalid(
+                format!("{field}.porosity"),
+                format!("must be in [0, 1) (got {})", b.porosity),
+            ));
+        }
+        positive(&format!("{field}.solid_density"), b.solid_density)?;
+        in_range(
+            &format!("{field}.drag"),
+            b.drag,
+            0.0,
+            1e9,
+            "in [0, 1e9] Pa·s",
+        )?;
+        shape(&format!("{field}.shape"), &b.shape, dim, spacing)?;
+        let (lo, hi) = b.shape.bounds(dim);
+        particle_estimate += (0..dim)
+            .map(|d| (hi[d] - lo[d]) / spacing + 1.0)
+            .product::<f64>()
+            * if b.saturated { 1.0 + b.porosity } else { 1.0 };
+        let tanks: Vec<_> = s
+            .boundaries
+            .iter()
+            .filter_map(|b| match b {
+                Boundary::Tank(t) => Some(t),
+                _ => None,
+            })
+            .collect();
+        if !tanks.is_empty() && !tanks.iter().any(|t| inside(&lo, &hi, &t.min, &t.max, tol)) {
+            return Err(SceneError::invalid(
+                format!("{field}.shape"),
+                format!(
+                    "lies (partly) outside every tank: its bounds {lo:?} .. {hi:?} must be inside a tank's inner box"
+                ),
+            ));
+        }
+        for (j, o) in s.boundaries.iter().enumerate() {
+            if let Boundary::Box(o) = o {
+                if overlaps(&lo, &hi, &o.min, &o.max, tol) {
+                    return Err(SceneError::invalid(
+                        format!("{field}.shape"),
                         format!(
                             "overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})",
                             o.min, o.max

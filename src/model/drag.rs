@@ -1,0 +1,166 @@
+//! Drag between the fluid and a porous skeleton, Eq. 16 of MODEL.md: viscous friction between the phases as a
+//! term of the implicit velocity system (Eq. 23).
+//!
+//! ```text
+//! f_i = 2(d+2) μ_por Σ_k (m_i m_k / (ρ̄_i ρ̄_k)) (v_ik · x_ik) / (‖x_ik‖² + 0.01 H²) ∇W_ik,   f_k = −Σ_i f_{i←k}
+//! ```
+//! **Density weights (our choice, symmetric in i and k):** `ρ̄_i` is the fluid-phase density of Eq. 1 (fluid and
+//! walls, no skeleton) and `ρ̄_k` the solid density of Eq. 3, so that `m_i/ρ̄_i` is the volume the fluid particle
+//! occupies inside the pores (`V_i / φ`) and `m_k/ρ̄_k = V_k`. This is the weighting for which Eq. 16 averages to the
+//! Darcy drag `−(C_d/φ) μ_por V_f u` of MODEL.md. The pair weight is symmetric, `∇W_ki = −∇W_ik`, so the force on
+//! `k` is exactly the negative of the force on `i` (momentum is conserved), and for `μ_por` per solid particle the
+//! operator is symmetric negative semi-definite like viscosity's.
+//!
+//! The solids of a scene are fixed for now: their velocities are known (zero or prescribed), so they enter the
+//! right-hand side and only the fluid velocities are unknowns.
+
+use super::implicit::VelocityTerm;
+use crate::math::{Matrix, Real, Vector};
+use crate::neighbors::NeighborList;
+use rayon::prelude::*;
+
+/// The drag term of one step, from the fluid–solid neighbour lists (kernel cache filled).
+pub struct Drag<'a, const D: usize> {
+    neighbors: &'a NeighborList<D>,
+    fluid_position: &'a [Vector<D>],
+    solid_position: &'a [Vector<D>],
+    solid_velocity: &'a [Vector<D>],
+    /// `2(d+2) μ_por m_i m_k/(ρ̄_i ρ̄_k) ∇W_ik / (‖x_ik‖² + 0.01H²)` per fluid–solid pair.
+    pair: Vec<Vector<D>>,
+}
+
+/// Per-particle inputs of the drag term.
+pub struct DragInputs<'a, const D: usize> {
+    /// Fluid positions.
+    pub fluid_position: &'a [Vector<D>],
+    /// Fluid masses.
+    pub fluid_mass: &'a [Real],
+    /// Fluid-phase densities of Eq. 1.
+    pub fluid_phase_density: &'a [Real],
+    /// Solid positions.
+    pub solid_position: &'a [Vector<D>],
+    /// Solid velocities (known: the solids are not unknowns of the system).
+    pub solid_velocity: &'a [Vector<D>],
+    /// Solid masses.
+    pub solid_mass: &'a [Real],
+    /// Solid densities of Eq. 3.
+    pub solid_density: &'a [Real],
+    /// `μ_por` of each solid particle's body, in Pa·s.
+    pub drag_viscosity: &'a [Real],
+}
+
+impl<'a, const D: usize> Drag<'a, D> {
+    /// Builds the term; `support` is the kernel support `H`.
+    pub fn new(support: Real, neighbors: &'a NeighborList<D>, inputs: &DragInputs<'a, D>) -> Self {
+        let factor = 2.0 * (D as Real + 2.0);
+        let eps = 0.01 * support * support;
+        let n = inputs.fluid_position.len();
+        let pair: Vec<Vector<D>> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                neighbors.range(i).map(move |p| {
+                    let k = neighbors.index(p);
+                    let x = inputs.fluid_position[i] - inputs.solid_position[k];
+                    let w = factor
+                        * inputs.drag_viscosity[k]
+                        * inputs.fluid_mass[i]
+                        * inputs.solid_mass[k]
+                        / (inputs.fluid_phase_density[i] * inputs.solid_density[k])
+                        / (x.norm_squared() + eps);
+                    neighbors.grad_w(p) * w
+                })
+            })
+            .collect();
+        Self {
+            neighbors,
+            fluid_position: inputs.fluid_position,
+            solid_position: inputs.solid_position,
+            solid_velocity: inputs.solid_velocity,
+            pair,
+        }
+    }
+
+    /// The drag force on every fluid particle for fluid velocities `v` (for the explicit variant and for
+    /// reporting), written into `out`.
+    pub fn forces(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            *o = self.force_on(i, v);
+        });
+    }
+
+    fn force_on(&self, i: usize, v: &[Vector<D>]) -> Vector<D> {
+        let mut f = Vector::<D>::zeros();
+        for p in self.neighbors.range(i) {
+            let k = self.neighbors.index(p);
+            let x = self.fluid_position[i] - self.solid_position[k];
+            f += self.pair[p] * (v[i] - self.solid_velocity[k]).dot(&x);
+        }
+        f
+    }
+
+    /// The total drag force the fluid exerts on the solids, `−Σ_i f_i` (Eq. 16's reaction), for velocities `v`,
+    /// summed per body with `body[k]` the body of solid `k`.
+    pub fn reaction_per_body(
+        &self,
+        v: &[Vector<D>],
+        body: &[u32],
+        bodies: usize,
+    ) -> Vec<Vector<D>> {
+        let mut out = vec![Vector::<D>::zeros(); bodies];
+        for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
+            for p in self.neighbors.range(i) {
+                let k = self.neighbors.index(p);
+                let x = xi - self.solid_position[k];
+                out[body[k] as usize] -= self.pair[p] * (vi - self.solid_velocity[k]).dot(&x);
+            }
+        }
+        out
+    }
+}
+
+impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
+    fn name(&self) -> &'static str {
+        "drag"
+    }
+
+    /// The part linear in the fluid velocities: `Σ_k g_ik (v_i · x_ik)`.
+    fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        out[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, o)| {
+                let mut f = Vector::<D>::zeros();
+                for p in self.neighbors.range(i) {
+                    let x = self.fluid_position[i] - self.solid_position[self.neighbors.index(p)];
+                    f += self.pair[p] * v[i].dot(&x);
+                }
+                *o += f;
+            });
+    }
+
+    fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
+        diag[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, d)| {
+                for p in self.neighbors.range(i) {
+                    let x = self.fluid_position[i] - self.solid_position[self.neighbors.index(p)];
+                    *d += self.pair[p] * x.transpose();
+                }
+            });
+    }
+
+    /// The part from the known solid velocities: `−Σ_k g_ik (v_k · x_ik)`.
+    fn add_rhs(&self, rhs: &mut [Vector<D>]) {
+        rhs[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, b)| {
+                for p in self.neighbors.range(i) {
+                    let k = self.neighbors.index(p);
+                    let x = self.fluid_position[i] - self.solid_position[k];
+                    *b -= self.pair[p] * self.solid_velocity[k].dot(&x);
+                }
+            });
+    }
+}

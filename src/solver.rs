@@ -29,6 +29,10 @@ fn ms_since(t: Instant) -> Real {
     t.elapsed().as_secs_f64() * 1e3
 }
 
+/// Saturation (Eq. 12) from which a skeleton sample carries a pore pressure of its own (see `model::pressure`).
+/// Below it the pores still take up fluid freely.
+pub const SATURATED: Real = 0.99;
+
 /// Steps between re-sorting the fluid particles by grid cell for memory locality.
 pub const RESORT_INTERVAL: u64 = 16;
 
@@ -172,12 +176,16 @@ pub struct Simulation<const D: usize> {
     solid_drag: Vec<Real>,
     /// Skeleton volumes `(1 − φ_k) V_k` per solid particle.
     skeleton_volume: Vec<Real>,
+    /// Solid particles whose pores are full (saturation ≥ [`SATURATED`]): only these carry a pore pressure.
+    solid_saturated: Vec<bool>,
     /// Fluid-phase densities of Eq. 1 (fluid and walls) when solids exist; `fluid.density` holds Eq. 4.
     phase_density: Vec<Real>,
     /// Drag reaction per body from the last velocity solve.
     body_drag: Vec<Vector<D>>,
     /// Milliseconds spent on porous parts in the current step.
     porous_ms: Real,
+    /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
+    pressure_guess: Vec<Vector<D>>,
     time: Real,
     step: u64,
     v_star: Vec<Vector<D>>,
@@ -353,6 +361,7 @@ impl<const D: usize> Simulation<D> {
             boundary_fluid: NeighborList::default(),
             body_drag: vec![Vector::<D>::zeros(); bodies.len()],
             porous_ms: 0.0,
+            pressure_guess: Vec::new(),
             solid,
             bodies,
             solid_grid,
@@ -361,6 +370,7 @@ impl<const D: usize> Simulation<D> {
             solid_volume_sum,
             solid_drag,
             skeleton_volume,
+            solid_saturated: Vec::new(),
             phase_density: Vec::new(),
             time: 0.0,
             step: 0,
@@ -541,6 +551,9 @@ impl<const D: usize> Simulation<D> {
                 rho0,
                 &mut self.solid.saturation,
             );
+            self.solid_saturated.clear();
+            self.solid_saturated
+                .extend(self.solid.saturation.iter().map(|&s| s >= SATURATED));
             self.porous_ms += ms_since(t);
         }
     }
@@ -555,31 +568,58 @@ impl<const D: usize> Simulation<D> {
         self.v_star.clear();
         self.v_star
             .extend(self.fluid.velocity.iter().map(|v| v + g * dt));
+        let need_drag =
+            self.solid_drag.iter().any(|&m| m > 0.0) && self.fluid_solid.pair_count() > 0;
+        let need_visc = self.settings.viscosity > 0.0;
+        // The implicit forces act on the velocity the step will end with, so the pressure force is part of it:
+        // the solve starts from v^n + Δt (g + a_p(p^n)), the pressure accelerations of the last pressures in
+        // the current configuration, and the pressure solve afterwards adds only the change
+        // a_p(p^{n+1}) − a_p(p^n). Without it, drag and viscosity would resist the gravity kick `g Δt` that the
+        // pressure then removes: a fixed porous body in still water would feel a drag of order
+        // `C_d μ_por Δt / (φ ρ)` times the pore water's weight (1.2× at μ_por = 20 Pa·s, Δt = 2 ms, r = 1 cm),
+        // and the pore water would circulate upwards. At rest the started velocity is zero and so is the drag.
+        // (Measured there: kinetic energy 4e-2 → 5e-4 J/m.) Fluid-only scenes skip it: a uniform kick is in the
+        // null space of the viscosity operator, and the quick hydrostatic column measured a per-particle pressure
+        // RMS of 4.8 % of ρgL without it and 6.1 % with it (layer means 2.1 % and 1.6 %).
+        self.pressure_guess.clear();
+        if need_drag {
+            let mut guess = vec![Vector::<D>::zeros(); self.fluid.len()];
+            pressure::pressure_accelerations(
+                &self.pressure_view(&self.fluid.velocity),
+                &self.fluid.pressure,
+                &self.boundary.pressure,
+                &self.solid.pressure,
+                &mut guess,
+            );
+            for (v, a) in self.v_star.iter_mut().zip(&guess) {
+                *v += a * dt;
+            }
+            self.pressure_guess = guess;
+        }
         let phase_density = if self.has_solids() {
             &self.phase_density
         } else {
             &self.fluid.density
         };
         let t = Instant::now();
-        let drag = (self.solid_drag.iter().any(|&m| m > 0.0) && self.fluid_solid.pair_count() > 0)
-            .then(|| {
-                drag::Drag::new(
-                    self.kernel.support(),
-                    &self.fluid_solid,
-                    &drag::DragInputs {
-                        fluid_position: &self.fluid.position,
-                        fluid_mass: &self.fluid.mass,
-                        fluid_phase_density: phase_density,
-                        solid_position: &self.solid.position,
-                        solid_velocity: &self.solid.velocity,
-                        solid_mass: &self.solid.mass,
-                        solid_density: &self.solid.density,
-                        drag_viscosity: &self.solid_drag,
-                    },
-                )
-            });
+        let drag = need_drag.then(|| {
+            drag::Drag::new(
+                self.kernel.support(),
+                &self.fluid_solid,
+                &drag::DragInputs {
+                    fluid_position: &self.fluid.position,
+                    fluid_mass: &self.fluid.mass,
+                    fluid_phase_density: phase_density,
+                    solid_position: &self.solid.position,
+                    solid_velocity: &self.solid.velocity,
+                    solid_mass: &self.solid.mass,
+                    solid_density: &self.solid.density,
+                    drag_viscosity: &self.solid_drag,
+                },
+            )
+        });
         self.porous_ms += ms_since(t);
-        let visc = (self.settings.viscosity > 0.0).then(|| {
+        let visc = need_visc.then(|| {
             viscosity::Viscosity::new(
                 self.settings.viscosity,
                 self.kernel.support(),
@@ -654,6 +694,10 @@ impl<const D: usize> Simulation<D> {
         if stats.is_some() {
             std::mem::swap(&mut self.v_star, &mut self.v_implicit);
         }
+        // The pressure solve predicts densities from the velocity without the last step's pressure force.
+        for (v, a) in self.v_star.iter_mut().zip(&self.pressure_guess) {
+            *v -= a * dt;
+        }
         stats
     }
 
@@ -662,6 +706,7 @@ impl<const D: usize> Simulation<D> {
         // The solve writes these while it reads the rest of the state: move them out for its duration.
         let mut p = std::mem::take(&mut self.fluid.pressure);
         let mut wall_p = std::mem::take(&mut self.boundary.pressure);
+        let mut solid_p = std::mem::take(&mut self.solid.pressure);
         let mut work = std::mem::take(&mut self.pressure_work);
         let mut accel = std::mem::take(&mut self.accel);
         accel.resize(self.fluid.len(), Vector::<D>::zeros());
@@ -672,10 +717,12 @@ impl<const D: usize> Simulation<D> {
             &mut work,
             &mut p,
             &mut wall_p,
+            &mut solid_p,
             &mut accel,
         );
         self.fluid.pressure = p;
         self.boundary.pressure = wall_p;
+        self.solid.pressure = solid_p;
         self.pressure_work = work;
         self.accel = accel;
         stats
@@ -688,6 +735,7 @@ impl<const D: usize> Simulation<D> {
         let buoyancy = pressure::buoyancy_per_body(
             &view,
             &self.fluid.pressure,
+            &self.solid.pressure,
             &self.solid.body,
             self.bodies.len(),
         );
@@ -724,12 +772,20 @@ impl<const D: usize> Simulation<D> {
             density: &self.fluid.density,
             velocity,
             fluid: &self.fluid_fluid,
-            boundary: &self.fluid_boundary,
-            boundary_fluid: &self.boundary_fluid,
-            boundary_volume: &self.boundary.volume,
-            solid: &self.fluid_solid,
-            skeleton_volume: &self.skeleton_volume,
-            solid_velocity: &self.solid.velocity,
+            walls: pressure::StaticSamples {
+                from_fluid: &self.fluid_boundary,
+                to_fluid: &self.boundary_fluid,
+                volume: &self.boundary.volume,
+                velocity: None,
+                eligible: None,
+            },
+            solids: pressure::StaticSamples {
+                from_fluid: &self.fluid_solid,
+                to_fluid: &self.solid_fluid,
+                volume: &self.skeleton_volume,
+                velocity: Some(&self.solid.velocity),
+                eligible: Some(&self.solid_saturated),
+            },
             rest_density: self.settings.rest_density,
         }
     }

@@ -110,27 +110,35 @@ fn fluid_in_a_saturated_block_is_at_rest_density_and_no_particle_is_lost() {
 }
 
 #[test]
-#[ignore = "the one-sided (factor 1) skeleton pressure term of Eq. 7 gives 0.37 of Archimedes here; see issue 3 notes"]
 fn a_fixed_saturated_submerged_block_feels_archimedes_buoyancy() {
+    // Still water needs a tight pressure tolerance (velocity noise ≈ tolerance · L / Δt, see water_column_study).
     let porosity = 0.8;
-    let mut sim =
-        Simulation::<2>::from_scene(&submerged_block_2d(0.01, porosity, true, 0.45, 2.0)).unwrap();
+    let mut scene = submerged_block_2d(0.01, porosity, true, 0.45, 4.0);
+    scene.pressure_solver.tolerance = 1e-6;
+    scene.pressure_solver.max_iterations = 2000;
+    scene.fluid.viscosity = 1.0;
+    let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
     let expected: Real = 1000.0
         * 9.81
         * (0..sim.solid().len())
             .map(|k| sim.solid().skeleton_volume(k))
             .sum::<Real>();
-    let mut lift = Vec::new();
-    while sim.time() < 2.0 {
+    let (mut lift, mut drag) = (Vec::new(), Vec::new());
+    while sim.time() < 4.0 {
         let st = sim.step().unwrap();
-        if sim.time() > 1.5 {
-            lift.push(st.bodies[0].buoyancy[1] + st.bodies[0].drag[1]);
+        if sim.time() > 3.0 {
+            lift.push(st.bodies[0].buoyancy[1]);
+            drag.push(st.bodies[0].drag[1]);
         }
     }
-    let mean = lift.iter().sum::<Real>() / lift.len() as Real;
+    let mean = |v: &[Real]| v.iter().sum::<Real>() / v.len() as Real;
+    let (lift, drag) = (mean(&lift), mean(&drag));
+    // Eq. 17: the pressure force on the skeleton is Archimedes' ρ_f⁰ g Σ (1 − φ) V.
     assert!(
-        (mean / expected - 1.0).abs() < 0.05,
-        "buoyancy {mean:.4} N/m, Archimedes {expected:.4} N/m (ratio {:.4})",
-        mean / expected
+        (lift / expected - 1.0).abs() < 0.05,
+        "buoyancy {lift:.4} N/m, Archimedes {expected:.4} N/m (ratio {:.4})",
+        lift / expected
     );
+    // Still water drags nothing: the residual drag is a small fraction of the buoyancy.
+    assert!(drag.abs() < 0.05 * expected, "drag {drag:.4} N/m at rest");
 }

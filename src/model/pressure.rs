@@ -25,6 +25,22 @@
 //! pumps energy into a resting column. All pair forces are antisymmetric, so momentum is conserved (the walls take
 //! the reaction). Measured on the quick water-column study against factor 1: pressure RMS 10.6 % → 4.8 % of ρgL,
 //! residual speed 4.9e-3 → 1.6e-3 √(gL); the cost is about twice the iterations (3D dam break: 9.6 vs 4.5).
+//!
+//! **Porous skeletons (Eq. 5–7, 17).** A fixed porous body enters like a boundary of volume `(1 − φ_k) V_k` per
+//! solid particle: it adds `ρ_f⁰ Σ_k (1 − φ_k) V_k v_ik·∇W_ik` to the fluid's density change (Eq. 6) and its part
+//! to `g_i` and the diagonal. **Reading of Eq. 7 (our choice):** the paper's one-sided skeleton term
+//! `−Σ_k ρ_f⁰ (1 − φ_k) V_k (p_i/ρ̃_i²) ∇W_ik` conserves momentum but its continuum limit is wrong inside a porous
+//! body: with fluid fraction `f` it gives the pore water the acceleration `−∇(f p)/ρ⁰`, so at rest the pore
+//! pressure must rise `1/f` times faster than hydrostatic (measured: 1.37–1.42 × ρ g depth in a submerged block of
+//! φ = 0.8) and the buoyancy depends on the pore pressure profile. We use the symmetric pair form instead,
+//! `−Σ_k ρ_f⁰ (1 − φ_k) V_k (p_i/ρ̃_i² + p_k/ρ_f⁰²) ∇W_ik`, with the **pore pressure** `p_k` of a saturated skeleton
+//! sample the Shepard average of the fluid pressures around it (`p_k = 0` while its pores are not full, so a dry
+//! body takes up water freely). Its continuum limit is `−∇p/ρ⁰` for the pore water and `−(1 − φ) V ∇p` on the
+//! skeleton (Archimedes), and the pair force is antisymmetric, so the skeleton's force (Eq. 17 with the `p_k` term)
+//! is the exact reaction. Measured in a submerged 2D block (φ = 0.8, r = 1 cm, tolerance 1e-6): pore pressure
+//! equal to the surrounding water's within 2 %, buoyancy 1.03 × `ρ⁰ g Σ (1 − φ) V`. Making `p_k` an unknown with a
+//! row of its own (like the walls) was tried and gave 1.25–1.9 × (the extra constraints over-determine the pore
+//! water).
 
 use crate::math::{max_deterministic, sum_deterministic, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -33,7 +49,8 @@ use rayon::prelude::*;
 
 /// Wall samples whose Jacobi diagonal is below this fraction of the strongest wall diagonal of the step are not
 /// unknowns (their pressure stays 0). Measured on the quick water-column study (r = 1 cm): 0 diverges in 3D,
-/// 0.1 gives pressure RMS 5.3 % and rest speed 4.8e-3 √(gL), 0.3 gives 4.8 % and 1.6e-3 √(gL).
+/// 0.1 gives pressure RMS 5.3 % and rest speed 4.8e-3 √(gL), 0.3 gives 4.8 % and 1.6e-3 √(gL). The same rule
+/// applies to the skeleton samples, against the strongest skeleton diagonal.
 pub const WALL_COUPLING_FRACTION: Real = 0.3;
 
 /// Result of one pressure solve.
@@ -53,6 +70,15 @@ pub struct PressureStats {
     pub history: Vec<Real>,
 }
 
+/// Source, Jacobi diagonal and error of the rows of one set of static samples.
+#[derive(Clone, Debug, Default)]
+struct SampleRows {
+    source: Vec<Real>,
+    diagonal: Vec<Real>,
+    error: Vec<Real>,
+    active: usize,
+}
+
 /// Reusable per-particle buffers of the pressure solve.
 #[derive(Clone, Debug, Default)]
 pub struct PressureWorkspace<const D: usize> {
@@ -62,50 +88,68 @@ pub struct PressureWorkspace<const D: usize> {
     error: Vec<Real>,
     p_over_rho2: Vec<Real>,
     boundary_grad: Vec<Vector<D>>,
-    wall_source: Vec<Real>,
-    wall_diagonal: Vec<Real>,
-    wall_error: Vec<Real>,
-    /// `h_i = Σ_b (m_b/ρ⁰²) ‖∇W_ib‖` per fluid particle (times ρ⁰), for the wall rows' diagonal bound.
-    wall_gradient_norm: Vec<Real>,
+    walls: SampleRows,
+    /// `h_i = Σ_b (V_b/ρ⁰) ‖∇W_ib‖` over the walls per fluid particle, for the wall rows' diagonal bound.
+    sample_gradient_norm: Vec<Real>,
 }
 
-/// Fluid and wall state the pressure solve reads.
+/// Samples that carry a pressure of their own but do not move during the solve: wall samples (Akinci volumes)
+/// or the skeleton of fixed porous bodies (volumes `(1 − φ_k) V_k`). The fluid feels each as a particle of mass
+/// `ρ⁰ V` and density `ρ⁰`.
+#[derive(Clone, Copy)]
+pub struct StaticSamples<'a, const D: usize> {
+    /// Fluid → sample neighbours with cached kernel values, one list per fluid particle.
+    pub from_fluid: &'a NeighborList<D>,
+    /// Sample → fluid neighbours (the transpose).
+    pub to_fluid: &'a NeighborList<D>,
+    /// Volumes `V`.
+    pub volume: &'a [Real],
+    /// Velocities (`None`: at rest).
+    pub velocity: Option<&'a [Vector<D>]>,
+    /// Which samples carry a pressure (`None`: all). A skeleton sample only when its pores are full.
+    pub eligible: Option<&'a [bool]>,
+}
+
+impl<const D: usize> StaticSamples<'_, D> {
+    fn len(&self) -> usize {
+        self.volume.len()
+    }
+
+    fn velocity(&self, b: usize) -> Vector<D> {
+        self.velocity.map_or(Vector::<D>::zeros(), |v| v[b])
+    }
+}
+
+/// Fluid, wall and skeleton state the pressure solve reads.
 pub struct FluidView<'a, const D: usize> {
     /// Fluid masses.
     pub mass: &'a [Real],
-    /// Fluid densities of this step (Eq. 1).
+    /// Fluid densities of this step (Eq. 4; Eq. 1 without solids).
     pub density: &'a [Real],
     /// Fluid velocities after all non-pressure forces, `v*`.
     pub velocity: &'a [Vector<D>],
     /// Fluid–fluid neighbours with cached kernel values.
     pub fluid: &'a NeighborList<D>,
-    /// Fluid–wall neighbours with cached kernel values.
-    pub boundary: &'a NeighborList<D>,
-    /// Wall–fluid neighbours with cached kernel values.
-    pub boundary_fluid: &'a NeighborList<D>,
-    /// Akinci wall volumes.
-    pub boundary_volume: &'a [Real],
-    /// Fluid–solid neighbours with cached kernel values (empty lists without porous bodies).
-    pub solid: &'a NeighborList<D>,
-    /// Skeleton volumes `(1 − φ_k) V_k` of the solid particles.
-    pub skeleton_volume: &'a [Real],
-    /// Solid velocities (fixed during the fluid's pressure solve).
-    pub solid_velocity: &'a [Vector<D>],
+    /// Wall samples.
+    pub walls: StaticSamples<'a, D>,
+    /// Skeleton samples of fixed porous bodies (empty lists without porous bodies).
+    pub solids: StaticSamples<'a, D>,
     /// `ρ_f⁰`.
     pub rest_density: Real,
 }
 
 impl<const D: usize> FluidView<'_, D> {
-    /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and wall pressures `wall_p`, with
-    /// `boundary_grad_i = Σ_b m_b ∇W_ib + Σ_k ρ_f⁰ (1 − φ_k) V_k ∇W_ik` precomputed for the step.
+    /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and sample pressures `wall_p`,
+    /// `solid_p`, with `boundary_grad_i = Σ_b ρ⁰ V_b ∇W_ib` over both sample sets precomputed for the step.
     fn accelerations(
         &self,
         p_over_rho2: &[Real],
         wall_p: &[Real],
+        solid_p: &[Real],
         boundary_grad: &[Vector<D>],
         out: &mut [Vector<D>],
     ) {
-        let inv_rho0_2 = 1.0 / (self.rest_density * self.rest_density);
+        let inv_rho0 = 1.0 / self.rest_density;
         out.par_iter_mut().enumerate().for_each(|(i, a)| {
             let pi = p_over_rho2[i];
             let mut acc = boundary_grad[i] * (-pi);
@@ -113,12 +157,15 @@ impl<const D: usize> FluidView<'_, D> {
                 let j = self.fluid.index(k);
                 acc -= self.fluid.grad_w(k) * (self.mass[j] * (pi + p_over_rho2[j]));
             }
-            for k in self.boundary.range(i) {
-                let b = self.boundary.index(k);
-                let pb = wall_p[b];
-                if pb > 0.0 {
-                    acc -= self.boundary.grad_w(k)
-                        * (self.rest_density * self.boundary_volume[b] * pb * inv_rho0_2);
+            for (set, pressure) in [(&self.walls, wall_p), (&self.solids, solid_p)] {
+                let list = set.from_fluid;
+                for k in list.range(i) {
+                    let b = list.index(k);
+                    let pb = pressure[b];
+                    if pb > 0.0 {
+                        // m_b p_b / ρ⁰² with m_b = ρ⁰ V_b.
+                        acc -= list.grad_w(k) * (set.volume[b] * pb * inv_rho0);
+                    }
                 }
             }
             *a = acc;
@@ -126,8 +173,159 @@ impl<const D: usize> FluidView<'_, D> {
     }
 }
 
-/// Solves for the fluid pressures `p` and wall pressures `wall_p` (warm starts on entry) and writes the fluid's
-/// pressure accelerations into `accel_out`.
+/// The pressure accelerations of the fluid for given fluid, wall and skeleton pressures (the force law of
+/// [`solve`], Eq. 7 with the sample pressures), written into `out`.
+pub fn pressure_accelerations<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    p: &[Real],
+    wall_p: &[Real],
+    solid_p: &[Real],
+    out: &mut [Vector<D>],
+) {
+    let rho0 = fluid.rest_density;
+    let p_over_rho2: Vec<Real> = (0..p.len())
+        .into_par_iter()
+        .map(|i| p[i] / (fluid.density[i] * fluid.density[i]))
+        .collect();
+    let boundary_grad: Vec<Vector<D>> = (0..p.len())
+        .into_par_iter()
+        .map(|i| {
+            let mut gb = Vector::<D>::zeros();
+            for set in [&fluid.walls, &fluid.solids] {
+                let list = set.from_fluid;
+                for k in list.range(i) {
+                    gb += list.grad_w(k) * (rho0 * set.volume[list.index(k)]);
+                }
+            }
+            gb
+        })
+        .collect();
+    fluid.accelerations(&p_over_rho2, wall_p, solid_p, &boundary_grad, out);
+}
+
+/// Sources, diagonal bounds and eligibility of the rows of one sample set (see [`solve`]).
+fn setup_rows<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    set: &StaticSamples<'_, D>,
+    h: &[Real],
+    dt: Real,
+    rows: &mut SampleRows,
+) {
+    let n = set.len();
+    rows.source.resize(n, 0.0);
+    rows.diagonal.resize(n, 0.0);
+    rows.error.resize(n, 0.0);
+    let v = fluid.velocity;
+    let dt2 = dt * dt;
+    let list = set.to_fluid;
+    rows.source
+        .par_iter_mut()
+        .zip(rows.diagonal.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (s, a_bb))| {
+            if set.eligible.is_some_and(|e| !e[b]) {
+                *s = 0.0;
+                *a_bb = 0.0;
+                return;
+            }
+            let vb = set.velocity(b);
+            let mut div = 0.0;
+            let mut bound = 0.0;
+            for k in list.range(b) {
+                let i = list.index(k);
+                div += fluid.mass[i] * (vb - v[i]).dot(list.grad_w(k));
+                bound += fluid.mass[i] * list.grad_w(k).norm() * h[i];
+            }
+            *s = -dt * div;
+            *a_bb = -dt2 * bound;
+        });
+    // Samples that barely touch the fluid (second wall layer, edges of the support) have rows with a tiny
+    // diagonal: their pressure hardly changes any density, so Jacobi lets it grow without bound across steps
+    // (10⁸ Pa after 60 steps of a 3D dam break). Only samples coupled to the fluid with at least
+    // `WALL_COUPLING_FRACTION` of this step's strongest coupling in their set are unknowns; the others keep 0.
+    let strongest = rows
+        .diagonal
+        .iter()
+        .fold(0.0 as Real, |m, d| m.max(d.abs()));
+    rows.diagonal.par_iter_mut().for_each(|d| {
+        if d.abs() < WALL_COUPLING_FRACTION * strongest {
+            *d = 0.0;
+        }
+    });
+    let min_diag = min_diagonal(dt, fluid.rest_density);
+    rows.active = rows.diagonal.iter().filter(|d| d.abs() > min_diag).count();
+}
+
+fn min_diagonal(dt: Real, rho0: Real) -> Real {
+    1e-12 * dt * dt / rho0
+}
+
+/// One relaxed Jacobi sweep over the rows of a sample set; returns the average error of its active rows.
+fn sweep_rows<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    set: &StaticSamples<'_, D>,
+    rows: &mut SampleRows,
+    accel: &[Vector<D>],
+    dt: Real,
+    omega: Real,
+    pressure: &mut [Real],
+) -> Real {
+    let rho0 = fluid.rest_density;
+    let min_diag = min_diagonal(dt, rho0);
+    let dt2 = dt * dt;
+    let list = set.to_fluid;
+    let (source, diagonal) = (&rows.source, &rows.diagonal);
+    pressure
+        .par_iter_mut()
+        .zip(rows.error.par_iter_mut())
+        .enumerate()
+        .for_each(|(b, (pb, err))| {
+            if diagonal[b].abs() <= min_diag {
+                *pb = 0.0;
+                *err = 0.0;
+                return;
+            }
+            let mut ap = 0.0;
+            for k in list.range(b) {
+                ap -= fluid.mass[list.index(k)] * accel[list.index(k)].dot(list.grad_w(k));
+            }
+            ap *= dt2;
+            let e = (ap - source[b]) / rho0;
+            *err = if *pb > 0.0 { e } else { e.max(0.0) };
+            *pb = (*pb + omega * (source[b] - ap) / diagonal[b]).max(0.0);
+        });
+    let error = &rows.error;
+    sum_deterministic(error.len(), |b| error[b].abs()) / rows.active.max(1) as Real
+}
+
+/// Pore pressure of each saturated skeleton sample: the Shepard average `Σ_i V_i p_i W_ki / Σ_i V_i W_ki` of the
+/// fluid pressures around it (`V_i = m_i/ρ̃_i`); 0 where the pores are not full.
+fn interpolate_pore_pressure<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    p: &[Real],
+    solid_p: &mut [Real],
+) {
+    let set = &fluid.solids;
+    let list = set.to_fluid;
+    solid_p.par_iter_mut().enumerate().for_each(|(k, pk)| {
+        if set.eligible.is_some_and(|e| !e[k]) {
+            *pk = 0.0;
+            return;
+        }
+        let (mut num, mut den) = (0.0, 0.0);
+        for q in list.range(k) {
+            let i = list.index(q);
+            let w = fluid.mass[i] / fluid.density[i] * list.w(q);
+            num += w * p[i];
+            den += w;
+        }
+        *pk = if den > 0.0 { num / den } else { 0.0 };
+    });
+}
+
+/// Solves for the fluid pressures `p`, wall pressures `wall_p` and skeleton pore pressures `solid_p` (warm starts
+/// on entry) and writes the fluid's pressure accelerations into `accel_out`.
+#[allow(clippy::too_many_arguments)] // three pressure sets and their outputs; bundling them would hide which is which
 pub fn solve<const D: usize>(
     fluid: &FluidView<'_, D>,
     dt: Real,
@@ -135,10 +333,10 @@ pub fn solve<const D: usize>(
     work: &mut PressureWorkspace<D>,
     p: &mut [Real],
     wall_p: &mut [Real],
+    solid_p: &mut [Real],
     accel_out: &mut [Vector<D>],
 ) -> PressureStats {
     let n = p.len();
-    let nb = wall_p.len();
     let rho0 = fluid.rest_density;
     work.source.resize(n, 0.0);
     work.diagonal.resize(n, 0.0);
@@ -146,13 +344,11 @@ pub fn solve<const D: usize>(
     work.error.resize(n, 0.0);
     work.p_over_rho2.resize(n, 0.0);
     work.boundary_grad.resize(n, Vector::<D>::zeros());
-    work.wall_source.resize(nb, 0.0);
-    work.wall_diagonal.resize(nb, 0.0);
-    work.wall_error.resize(nb, 0.0);
     let dt2 = dt * dt;
     let v = fluid.velocity;
 
-    // Fluid rows: source ρ⁰ − ρ*, diagonal a_ii and g_b = Σ_b m_b ∇W_ib.
+    // Fluid rows: source ρ⁰ − ρ*, diagonal a_ii and g_b = Σ_b ρ⁰ V_b ∇W_ib over walls and skeletons (Eq. 6:
+    // the skeleton enters the fluid's density change like a boundary of volume (1 − φ_k) V_k).
     work.source
         .par_iter_mut()
         .zip(work.diagonal.par_iter_mut())
@@ -170,80 +366,47 @@ pub fn solve<const D: usize>(
                 g2 += fluid.mass[j] * gw.norm_squared();
             }
             let mut gb = Vector::<D>::zeros();
-            for k in fluid.boundary.range(i) {
-                gb += fluid.boundary.grad_w(k)
-                    * (rho0 * fluid.boundary_volume[fluid.boundary.index(k)]);
-            }
-            div += v[i].dot(&gb);
-            // Porous skeleton, Eq. 6 and Eq. 7: treated like boundary samples of mass ρ_f⁰ (1 − φ_k) V_k with the
-            // one-sided (factor 1) pressure term; it joins g_i, so the diagonal and `Ap` include it unchanged.
-            for p in fluid.solid.range(i) {
-                let k = fluid.solid.index(p);
-                let gs = fluid.solid.grad_w(p) * (rho0 * fluid.skeleton_volume[k]);
-                div += (v[i] - fluid.solid_velocity[k]).dot(&gs);
-                gb += gs;
+            for set in [&fluid.walls, &fluid.solids] {
+                let list = set.from_fluid;
+                for k in list.range(i) {
+                    let b = list.index(k);
+                    let gs = list.grad_w(k) * (rho0 * set.volume[b]);
+                    div += (v[i] - set.velocity(b)).dot(&gs);
+                    gb += gs;
+                }
             }
             *bg = gb;
             let rho = fluid.density[i];
             *s = rho0 - (rho + dt * div);
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
         });
-    // Wall rows: source −Δt Dρ_b/Dt and a Jacobi diagonal. Neighbouring wall samples share their fluid neighbours
+    // Sample rows: source −Δt Dρ_b/Dt and a Jacobi diagonal. Neighbouring samples share their fluid neighbours
     // and are coupled about as strongly as each is to itself, so the plain diagonal `a_bb` lets Jacobi diverge.
-    // The wall rows use the bound `R_b = Δt² Σ_i m_i ‖∇W_bi‖ h_i ≥ Σ_b' |A_bb'|` instead, with
+    // The rows use the bound `R_b = Δt² Σ_i m_i ‖∇W_bi‖ h_i ≥ Σ_b' |A_bb'|` instead, with
     // `h_i = Σ_b' (m_b'/ρ⁰²) ‖∇W_ib'‖`, which makes the wall block diagonally dominant.
-    let bf = fluid.boundary_fluid;
-    work.wall_gradient_norm.resize(n, 0.0);
-    work.wall_gradient_norm
+    work.sample_gradient_norm.resize(n, 0.0);
+    work.sample_gradient_norm
         .par_iter_mut()
         .enumerate()
         .for_each(|(i, hi)| {
-            let b = &fluid.boundary;
-            *hi = b
+            let list = fluid.walls.from_fluid;
+            *hi = list
                 .range(i)
-                .map(|k| fluid.boundary_volume[b.index(k)] * b.grad_w(k).norm())
+                .map(|k| fluid.walls.volume[list.index(k)] * list.grad_w(k).norm())
                 .sum::<Real>()
                 / rho0;
         });
-    let h = &work.wall_gradient_norm;
-    work.wall_source
-        .par_iter_mut()
-        .zip(work.wall_diagonal.par_iter_mut())
-        .enumerate()
-        .for_each(|(b, (s, a_bb))| {
-            let mut div = 0.0;
-            let mut bound = 0.0;
-            for k in bf.range(b) {
-                let i = bf.index(k);
-                div -= fluid.mass[i] * v[i].dot(bf.grad_w(k));
-                bound += fluid.mass[i] * bf.grad_w(k).norm() * h[i];
-            }
-            *s = -dt * div;
-            *a_bb = -dt2 * bound;
-        });
+    setup_rows(
+        fluid,
+        &fluid.walls,
+        &work.sample_gradient_norm,
+        dt,
+        &mut work.walls,
+    );
 
-    // Wall samples that barely touch the fluid (second layer, edges of the support) have rows with a tiny
-    // diagonal: their pressure hardly changes any density, so Jacobi lets it grow without bound across steps
-    // (10⁸ Pa after 60 steps of a 3D dam break). Only samples coupled to the fluid with at least
-    // `WALL_COUPLING_FRACTION` of this step's strongest coupling are unknowns; the others keep p_b = 0.
-    let wall_frac = WALL_COUPLING_FRACTION;
-    let strongest = work
-        .wall_diagonal
-        .iter()
-        .fold(0.0 as Real, |m, d| m.max(d.abs()));
-    work.wall_diagonal.par_iter_mut().for_each(|d| {
-        if d.abs() < wall_frac * strongest {
-            *d = 0.0;
-        }
-    });
     let mut stats = PressureStats::default();
-    let min_diag = 1e-12 * dt2 / rho0;
+    let min_diag = min_diagonal(dt, rho0);
     let density = fluid.density;
-    let active_walls = work
-        .wall_diagonal
-        .iter()
-        .filter(|d| d.abs() > min_diag)
-        .count();
     loop {
         work.p_over_rho2
             .par_iter_mut()
@@ -252,6 +415,7 @@ pub fn solve<const D: usize>(
         fluid.accelerations(
             &work.p_over_rho2,
             wall_p,
+            solid_p,
             &work.boundary_grad,
             &mut work.accel,
         );
@@ -277,31 +441,19 @@ pub fn solve<const D: usize>(
                     0.0
                 };
             });
-        let (wall_source, wall_diagonal) = (&work.wall_source, &work.wall_diagonal);
-        wall_p
-            .par_iter_mut()
-            .zip(work.wall_error.par_iter_mut())
-            .enumerate()
-            .for_each(|(b, (pb, err))| {
-                if wall_diagonal[b].abs() <= min_diag {
-                    *pb = 0.0;
-                    *err = 0.0;
-                    return;
-                }
-                let mut ap = 0.0;
-                for k in bf.range(b) {
-                    ap -= fluid.mass[bf.index(k)] * accel[bf.index(k)].dot(bf.grad_w(k));
-                }
-                ap *= dt2;
-                let e = (ap - wall_source[b]) / rho0;
-                *err = if *pb > 0.0 { e } else { e.max(0.0) };
-                *pb = (*pb + settings.omega * (wall_source[b] - ap) / wall_diagonal[b]).max(0.0);
-            });
+        let wall_avg = sweep_rows(
+            fluid,
+            &fluid.walls,
+            &mut work.walls,
+            accel,
+            dt,
+            settings.omega,
+            wall_p,
+        );
+        interpolate_pore_pressure(fluid, p, solid_p);
         stats.iterations += 1;
         let error = &work.error;
         let avg = sum_deterministic(n, |i| error[i].abs()) / n.max(1) as Real;
-        let wall_error = &work.wall_error;
-        let wall_avg = sum_deterministic(nb, |b| wall_error[b].abs()) / active_walls.max(1) as Real;
         stats.history.push(avg);
         stats.density_error_avg = avg;
         stats.wall_error_avg = wall_avg;
@@ -317,33 +469,42 @@ pub fn solve<const D: usize>(
         }
     }
     stats.density_error_max = max_deterministic(n, |i| work.error[i].max(0.0));
+    interpolate_pore_pressure(fluid, p, solid_p);
     work.p_over_rho2
         .par_iter_mut()
         .enumerate()
         .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-    fluid.accelerations(&work.p_over_rho2, wall_p, &work.boundary_grad, accel_out);
+    fluid.accelerations(
+        &work.p_over_rho2,
+        wall_p,
+        solid_p,
+        &work.boundary_grad,
+        accel_out,
+    );
     stats
 }
 
-/// Eq. 17: the pressure force of the fluid on each solid particle, `f_k = −(1 − φ_k) V_k Σ_i m_i (p_i ρ_f⁰/ρ̃_i²)
-/// ∇W_ki`, the exact reaction of the skeleton term of Eq. 7 (so the pair forces cancel). Summed per body.
+/// Eq. 17, extended by the pore pressure: the pressure force of the fluid on each skeleton sample,
+/// `f_k = Σ_i m_i ρ⁰ V_k^s (p_i/ρ̃_i² + p_k/ρ⁰²) ∇W_ik` with `V_k^s = (1 − φ_k) V_k`, the exact reaction of the
+/// skeleton term of the fluid's pressure acceleration (so the pair forces cancel). Summed per body.
 pub fn buoyancy_per_body<const D: usize>(
     fluid: &FluidView<'_, D>,
     pressure: &[Real],
+    solid_pressure: &[Real],
     body: &[u32],
     bodies: usize,
 ) -> Vec<Vector<D>> {
     let mut out = vec![Vector::<D>::zeros(); bodies];
     let rho0 = fluid.rest_density;
+    let set = &fluid.solids;
+    let list = set.from_fluid;
     for (i, pi) in pressure.iter().enumerate() {
-        let q = fluid.mass[i] * pi * rho0 / (fluid.density[i] * fluid.density[i]);
-        if q == 0.0 {
-            continue;
-        }
-        for p in fluid.solid.range(i) {
-            let k = fluid.solid.index(p);
-            // ∇W_ki = −∇W_ik.
-            out[body[k] as usize] += fluid.solid.grad_w(p) * (fluid.skeleton_volume[k] * q);
+        let q = pi / (fluid.density[i] * fluid.density[i]);
+        for p in list.range(i) {
+            let k = list.index(p);
+            let f = list.grad_w(p)
+                * (fluid.mass[i] * rho0 * set.volume[k] * (q + solid_pressure[k] / (rho0 * rho0)));
+            out[body[k] as usize] += f;
         }
     }
     out

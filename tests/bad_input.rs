@@ -106,6 +106,96 @@ fn malformed_scenes_are_rejected_with_exit_code_2() {
     }
 }
 
+/// The good scene with one porous body whose JSON is `body`.
+fn with_body(body: &str) -> String {
+    variant(
+        "\"boundaries\"",
+        &format!("\"porous_bodies\": [{body}], \"boundaries\""),
+    )
+}
+
+#[test]
+fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
+    let good_box = r#"{"shape": {"box": {"min": [0.2, 0.0], "max": [0.4, 0.1]}}, "porosity": 0.5, "solid_density": 900"#;
+    let body = |extra: &str| with_body(&format!("{good_box}{extra}}}"));
+    let path = scene_file("good_porous", &body(""));
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(msg.contains("porous_bodies[0]: 10 particles"), "{msg}");
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "porosity_one",
+            body("").replace("0.5", "1.0"),
+            "porous_bodies[0].porosity",
+        ),
+        (
+            "porosity_negative",
+            body("").replace("0.5", "-0.1"),
+            "porous_bodies[0].porosity",
+        ),
+        (
+            "solid_density_zero",
+            body("").replace("900", "0"),
+            "porous_bodies[0].solid_density",
+        ),
+        (
+            "negative_drag",
+            body(", \"drag\": -1"),
+            "porous_bodies[0].drag",
+        ),
+        ("unknown_kind", body(", \"kind\": \"wobbly\""), "wobbly"),
+        (
+            "unknown_body_field",
+            body(", \"porousity\": 0.3"),
+            "porousity",
+        ),
+        (
+            "missing_porosity",
+            with_body(
+                r#"{"shape": {"box": {"min": [0.2, 0.0], "max": [0.4, 0.1]}}, "solid_density": 900}"#,
+            ),
+            "porosity",
+        ),
+        (
+            "body_outside_tank",
+            body("").replace("[0.4, 0.1]", "[0.5, 0.1]"),
+            "porous_bodies[0].shape",
+        ),
+        (
+            "tiny_sphere",
+            with_body(
+                r#"{"shape": {"sphere": {"center": [0.3, 0.1], "radius": 0.001}}, "porosity": 0.5, "solid_density": 900}"#,
+            ),
+            "porous_bodies[0].shape.sphere.radius",
+        ),
+        (
+            "polygon_two_corners",
+            with_body(
+                r#"{"shape": {"polygon": {"vertices": [[0.2, 0.0], [0.3, 0.1]]}}, "porosity": 0.5, "solid_density": 900}"#,
+            ),
+            "porous_bodies[0].shape.polygon.vertices",
+        ),
+        (
+            "polygon_extent_in_2d",
+            with_body(
+                r#"{"shape": {"polygon": {"vertices": [[0.2, 0.0], [0.38, 0.0], [0.3, 0.1]], "extent": [0, 1]}}, "porosity": 0.5, "solid_density": 900}"#,
+            ),
+            "porous_bodies[0].shape.polygon.extent",
+        ),
+        (
+            "explicit_typo",
+            body("").replace(
+                "\"boundaries\"",
+                "\"coupling\": \"explicitly\", \"boundaries\"",
+            ),
+            "explicitly",
+        ),
+    ];
+    for (name, text, needle) in &cases {
+        expect_rejected(name, text, needle);
+    }
+}
+
 #[test]
 fn missing_file_is_bad_input() {
     let (code, msg) = porous(&["check", "/nonexistent/scene.json"]);

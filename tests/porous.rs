@@ -142,3 +142,118 @@ fn a_fixed_saturated_submerged_block_feels_archimedes_buoyancy() {
     // Still water drags nothing: the residual drag is a small fraction of the buoyancy.
     assert!(drag.abs() < 0.05 * expected, "drag {drag:.4} N/m at rest");
 }
+
+/// A deterministic pseudo-random sequence in [0, 1) (no test dependency needed for a handful of points).
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> Real {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as Real / (1u64 << 53) as Real
+    }
+}
+
+#[test]
+fn coupling_forces_cancel_between_fluid_and_solid() {
+    use porous_sph::kernel::CubicSpline;
+    use porous_sph::model::drag::{Drag, DragInputs};
+    use porous_sph::model::pressure::{
+        buoyancy_per_body, pressure_accelerations, FluidView, StaticSamples,
+    };
+    use porous_sph::neighbors::{Grid, NeighborList};
+    const D: usize = 3;
+    let r = 0.01;
+    let kernel = CubicSpline::<D>::for_particle_radius(r);
+    let h = kernel.support();
+    let mut rng = Lcg(7);
+    let point = |rng: &mut Lcg| Vector::<D>::from_fn(|_, _| 0.1 * rng.next());
+    let (nf, ns) = (300, 200);
+    let xf: Vec<Vector<D>> = (0..nf).map(|_| point(&mut rng)).collect();
+    let xs: Vec<Vector<D>> = (0..ns).map(|_| point(&mut rng)).collect();
+    let vf: Vec<Vector<D>> = (0..nf).map(|_| point(&mut rng) * 10.0).collect();
+    let vs: Vec<Vector<D>> = (0..ns).map(|_| point(&mut rng) * 10.0).collect();
+    let mf: Vec<Real> = (0..nf).map(|_| 0.008 * (0.5 + rng.next())).collect();
+    let ms: Vec<Real> = (0..ns).map(|_| 0.004 * (0.5 + rng.next())).collect();
+    let rho_f: Vec<Real> = (0..nf).map(|_| 1000.0 * (0.8 + 0.4 * rng.next())).collect();
+    let rho_s: Vec<Real> = (0..ns).map(|_| 700.0 * (0.8 + 0.4 * rng.next())).collect();
+    let mu: Vec<Real> = (0..ns).map(|_| 50.0 * rng.next()).collect();
+    let body: Vec<u32> = (0..ns).map(|k| (k % 3) as u32).collect();
+
+    let grid_f = Grid::build(&xf, h);
+    let grid_s = Grid::build(&xs, h);
+    let mut ff = NeighborList::build(&xf, &xf, &grid_f, h, true);
+    ff.cache_kernel(&xf, &xf, &kernel);
+    let mut fs = NeighborList::build(&xf, &xs, &grid_s, h, false);
+    fs.cache_kernel(&xf, &xs, &kernel);
+    assert!(fs.pair_count() > 1000, "the random sets must interact");
+    let sf = fs.transpose(ns);
+    let magnitude = |v: &[Vector<D>]| v.iter().map(|x| x.norm()).sum::<Real>();
+
+    // Drag (Eq. 16): the fluid's forces and the bodies' reactions sum to zero.
+    let drag = Drag::new(
+        h,
+        &fs,
+        &DragInputs {
+            fluid_position: &xf,
+            fluid_mass: &mf,
+            fluid_phase_density: &rho_f,
+            solid_position: &xs,
+            solid_velocity: &vs,
+            solid_mass: &ms,
+            solid_density: &rho_s,
+            drag_viscosity: &mu,
+        },
+    );
+    let mut f = vec![Vector::<D>::zeros(); nf];
+    drag.forces(&vf, &mut f);
+    let reaction = drag.reaction_per_body(&vf, &body, 3);
+    let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
+    assert!(
+        total.norm() <= 1e-10 * magnitude(&f),
+        "drag: net {total:?} of {}",
+        magnitude(&f)
+    );
+
+    // Pressure (Eq. 7 with pore pressures) and buoyancy (Eq. 17): Σ m_i a_i + Σ f_k = 0 without walls (the
+    // fluid–fluid pair forces cancel among themselves).
+    let p: Vec<Real> = (0..nf).map(|_| 5000.0 * rng.next()).collect();
+    let p_s: Vec<Real> = (0..ns).map(|_| 5000.0 * rng.next()).collect();
+    let skeleton: Vec<Real> = (0..ns).map(|_| 8e-6 * (0.2 + 0.8 * rng.next())).collect();
+    let saturated: Vec<bool> = (0..ns).map(|k| k % 4 != 0).collect();
+    let no_walls_f = NeighborList::<D>::empty(nf);
+    let no_walls_b = NeighborList::<D>::empty(0);
+    let view = FluidView {
+        mass: &mf,
+        density: &rho_f,
+        velocity: &vf,
+        fluid: &ff,
+        walls: StaticSamples {
+            from_fluid: &no_walls_f,
+            to_fluid: &no_walls_b,
+            volume: &[],
+            velocity: None,
+            eligible: None,
+        },
+        solids: StaticSamples {
+            from_fluid: &fs,
+            to_fluid: &sf,
+            volume: &skeleton,
+            velocity: Some(&vs),
+            eligible: Some(&saturated),
+        },
+        rest_density: 1000.0,
+    };
+    let mut a = vec![Vector::<D>::zeros(); nf];
+    pressure_accelerations(&view, &p, &[], &p_s, &mut a);
+    let on_fluid: Vec<Vector<D>> = a.iter().zip(&mf).map(|(a, m)| a * *m).collect();
+    let buoyancy = buoyancy_per_body(&view, &p, &p_s, &body, 3);
+    let total: Vector<D> = on_fluid.iter().sum::<Vector<D>>() + buoyancy.iter().sum::<Vector<D>>();
+    assert!(
+        total.norm() <= 1e-10 * magnitude(&on_fluid),
+        "pressure: net {total:?} of {}",
+        magnitude(&on_fluid)
+    );
+}

@@ -16,7 +16,7 @@ use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
-use crate::model::{density, drag, implicit, pressure, viscosity};
+use crate::model::{capillary, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
@@ -74,6 +74,8 @@ pub struct BodyStats {
     pub buoyancy: Vec<Real>,
     /// Drag force of the fluid on the skeleton (reaction of Eq. 16), `D` components.
     pub drag: Vec<Real>,
+    /// Capillary force of the fluid on the skeleton (Eq. 14), `D` components.
+    pub adhesion: Vec<Real>,
 }
 
 /// Wall-clock milliseconds per part of the step.
@@ -149,6 +151,10 @@ pub struct Body {
     pub solid_density: Real,
     /// `μ_por` of Eq. 16.
     pub drag: Real,
+    /// `α₀` of Eq. 13.
+    pub adhesion: Real,
+    /// `β_cap` of Eq. 13.
+    pub adhesion_falloff: Real,
     /// Number of its solid particles.
     pub particles: usize,
     /// Its sampled volume `Σ_k V_k`, pores included.
@@ -182,6 +188,12 @@ pub struct Simulation<const D: usize> {
     phase_density: Vec<Real>,
     /// Drag reaction per body from the last velocity solve.
     body_drag: Vec<Vector<D>>,
+    /// Capillary reaction per body from the last velocity solve.
+    body_adhesion: Vec<Vector<D>>,
+    /// `α₀`, `β_cap` and the rest bulk density `(1 − φ) ρ_s⁰` per solid particle.
+    solid_adhesion: Vec<Real>,
+    solid_falloff: Vec<Real>,
+    solid_bulk_density: Vec<Real>,
     /// Milliseconds spent on porous parts in the current step.
     porous_ms: Real,
     /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
@@ -282,6 +294,8 @@ impl<const D: usize> Simulation<D> {
                 porosity: b.porosity,
                 solid_density: b.solid_density,
                 drag: b.drag,
+                adhesion: b.adhesion,
+                adhesion_falloff: b.adhesion_falloff,
                 particles: 0,
                 volume: 0.0,
             })
@@ -360,6 +374,23 @@ impl<const D: usize> Simulation<D> {
             fluid_boundary: NeighborList::default(),
             boundary_fluid: NeighborList::default(),
             body_drag: vec![Vector::<D>::zeros(); bodies.len()],
+            body_adhesion: vec![Vector::<D>::zeros(); bodies.len()],
+            solid_adhesion: solid
+                .body
+                .iter()
+                .map(|&b| bodies[b as usize].adhesion)
+                .collect(),
+            solid_falloff: solid
+                .body
+                .iter()
+                .map(|&b| bodies[b as usize].adhesion_falloff)
+                .collect(),
+            solid_bulk_density: solid
+                .mass
+                .iter()
+                .zip(&solid.volume)
+                .map(|(m, v)| m / v)
+                .collect(),
             porous_ms: 0.0,
             pressure_guess: Vec::new(),
             solid,
@@ -571,6 +602,8 @@ impl<const D: usize> Simulation<D> {
         let need_drag =
             self.solid_drag.iter().any(|&m| m > 0.0) && self.fluid_solid.pair_count() > 0;
         let need_visc = self.settings.viscosity > 0.0;
+        let need_capillary =
+            self.solid_adhesion.iter().any(|&a| a > 0.0) && self.fluid_solid.pair_count() > 0;
         // The implicit forces act on the velocity the step will end with, so the pressure force is part of it:
         // the solve starts from v^n + Δt (g + a_p(p^n)), the pressure accelerations of the last pressures in
         // the current configuration, and the pressure solve afterwards adds only the change
@@ -582,7 +615,7 @@ impl<const D: usize> Simulation<D> {
         // null space of the viscosity operator, and the quick hydrostatic column measured a per-particle pressure
         // RMS of 4.8 % of ρgL without it and 6.1 % with it (layer means 2.1 % and 1.6 %).
         self.pressure_guess.clear();
-        if need_drag {
+        if need_drag || need_capillary {
             let mut guess = vec![Vector::<D>::zeros(); self.fluid.len()];
             pressure::pressure_accelerations(
                 &self.pressure_view(&self.fluid.velocity),
@@ -618,6 +651,24 @@ impl<const D: usize> Simulation<D> {
                 },
             )
         });
+        let capillary = need_capillary.then(|| {
+            capillary::Capillary::new(
+                &self.fluid_solid,
+                &capillary::CapillaryInputs {
+                    fluid_position: &self.fluid.position,
+                    fluid_mass: &self.fluid.mass,
+                    fluid_density: &self.fluid.density,
+                    solid_position: &self.solid.position,
+                    solid_velocity: &self.solid.velocity,
+                    solid_mass: &self.solid.mass,
+                    solid_bulk_density: &self.solid_bulk_density,
+                    saturation: &self.solid.saturation,
+                    adhesion: &self.solid_adhesion,
+                    falloff: &self.solid_falloff,
+                },
+                dt,
+            )
+        });
         self.porous_ms += ms_since(t);
         let visc = need_visc.then(|| {
             viscosity::Viscosity::new(
@@ -630,11 +681,19 @@ impl<const D: usize> Simulation<D> {
             )
         });
         let explicit = self.settings.coupling == Coupling::Explicit;
-        if let (Some(d), true) = (&drag, explicit) {
-            // Explicit coupling (Fig. 5): the drag of v^n as a force.
+        if explicit && (drag.is_some() || capillary.is_some()) {
+            // Explicit coupling (Fig. 5): drag of v^n and adhesion at x^n as forces.
+            let mut total = vec![Vector::<D>::zeros(); self.fluid.len()];
             let mut f = vec![Vector::<D>::zeros(); self.fluid.len()];
-            d.forces(&self.fluid.velocity, &mut f);
-            for ((v, f), m) in self.v_star.iter_mut().zip(&f).zip(&self.fluid.mass) {
+            if let Some(d) = &drag {
+                d.forces(&self.fluid.velocity, &mut f);
+                total.iter_mut().zip(&f).for_each(|(t, f)| *t += f);
+            }
+            if let Some(c) = &capillary {
+                c.forces(&mut f);
+                total.iter_mut().zip(&f).for_each(|(t, f)| *t += f);
+            }
+            for ((v, f), m) in self.v_star.iter_mut().zip(&total).zip(&self.fluid.mass) {
                 *v += f * (dt / m);
             }
         }
@@ -644,6 +703,9 @@ impl<const D: usize> Simulation<D> {
         }
         if let (Some(d), false) = (&drag, explicit) {
             terms.push(d);
+        }
+        if let (Some(c), false) = (&capillary, explicit) {
+            terms.push(c);
         }
         let stats = if terms.is_empty() {
             None
@@ -688,9 +750,14 @@ impl<const D: usize> Simulation<D> {
             Some(d) => d.reaction_per_body(used, &self.solid.body, self.bodies.len()),
             None => vec![Vector::<D>::zeros(); self.bodies.len()],
         };
+        self.body_adhesion = match &capillary {
+            Some(c) => c.reaction_per_body(used, !explicit, &self.solid.body, self.bodies.len()),
+            None => vec![Vector::<D>::zeros(); self.bodies.len()],
+        };
         drop(terms);
         drop(visc);
         drop(drag);
+        drop(capillary);
         if stats.is_some() {
             std::mem::swap(&mut self.v_star, &mut self.v_implicit);
         }
@@ -760,6 +827,7 @@ impl<const D: usize> Simulation<D> {
                     saturation_mean: sum / n.max(1) as Real,
                     buoyancy: buoyancy[b].iter().copied().collect(),
                     drag: self.body_drag[b].iter().copied().collect(),
+                    adhesion: self.body_adhesion[b].iter().copied().collect(),
                 }
             })
             .collect()

@@ -192,6 +192,8 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             solid_density: c.solid_density,
             kind: Default::default(),
             drag: porosity * rho0 * g / (drag_coefficient(d, h) * c.drainage_speed),
+            adhesion: 0.0,
+            adhesion_falloff: 0.0,
             saturated: false,
         }],
         coupling: Default::default(),

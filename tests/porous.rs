@@ -217,6 +217,47 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
         magnitude(&f)
     );
 
+    // Capillary adhesion (Eq. 11, 14, 15): implicit forces at v and the bodies' reactions sum to zero.
+    use porous_sph::model::capillary::{Capillary, CapillaryInputs};
+    use porous_sph::model::implicit::VelocityTerm;
+    let saturation: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
+    let alpha: Vec<Real> = (0..ns).map(|_| 100.0 * rng.next()).collect();
+    let beta: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
+    let dt = 1e-3;
+    let cap = Capillary::new(
+        &fs,
+        &CapillaryInputs {
+            fluid_position: &xf,
+            fluid_mass: &mf,
+            fluid_density: &rho_f,
+            solid_position: &xs,
+            solid_velocity: &vs,
+            solid_mass: &ms,
+            solid_bulk_density: &rho_s,
+            saturation: &saturation,
+            adhesion: &alpha,
+            falloff: &beta,
+        },
+        dt,
+    );
+    // The implicit force at v: F v + b.
+    let mut f = vec![Vector::<D>::zeros(); nf];
+    cap.add_product(&vf, &mut f);
+    cap.add_rhs(&mut f);
+    let reaction = cap.reaction_per_body(&vf, true, &body, 3);
+    let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
+    assert!(
+        total.norm() <= 1e-10 * magnitude(&f),
+        "capillary: net {total:?} of {}",
+        magnitude(&f)
+    );
+    // The fluid is pulled towards the skeleton: the force on fluid i at rest points into its solid neighbours.
+    let mut f0 = vec![Vector::<D>::zeros(); nf];
+    cap.forces(&mut f0);
+    let i = (0..nf).max_by_key(|&i| fs.range(i).len()).unwrap();
+    let towards: Vector<D> = fs.range(i).map(|p| xs[fs.index(p)] - xf[i]).sum();
+    assert!(f0[i].dot(&towards) > 0.0);
+
     // Pressure (Eq. 7 with pore pressures) and buoyancy (Eq. 17): Σ m_i a_i + Σ f_k = 0 without walls (the
     // fluid–fluid pair forces cancel among themselves).
     let p: Vec<Real> = (0..nf).map(|_| 5000.0 * rng.next()).collect();

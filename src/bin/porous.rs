@@ -134,8 +134,8 @@ fn check(path: &std::path::Path) -> ExitCode {
         println!("  solid particles:    {}", sim.solid().len());
         for (k, b) in sim.bodies().iter().enumerate() {
             println!(
-                "    porous_bodies[{k}]: {} particles, porosity {}, solid density {} kg/m³, drag {} Pa·s, volume {:.4e}",
-                b.particles, b.porosity, b.solid_density, b.drag, b.volume
+                "    porous_bodies[{k}]: {} particles, porosity {}, solid density {} kg/m³, drag {} Pa·s, adhesion {} (falloff {}), volume {:.4e}",
+                b.particles, b.porosity, b.solid_density, b.drag, b.adhesion, b.adhesion_falloff, b.volume
             );
         }
         println!("  boundary particles: {}", sim.boundary().len());

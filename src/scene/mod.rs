@@ -284,6 +284,13 @@ pub struct PorousBody {
     /// Drag viscosity `μ_por` of Eq. 16 in Pa·s; 0 switches the drag term off.
     #[serde(default)]
     pub drag: Real,
+    /// Capillary adhesion `α₀` of Eq. 13 (N/m per unit of `m W / ρ`, i.e. a stiffness per kernel weight); 0 switches
+    /// the capillary term off.
+    #[serde(default)]
+    pub adhesion: Real,
+    /// `β_cap` of Eq. 13 in [0, 1]: how much a saturated skeleton stops attracting (1: not at all when full).
+    #[serde(default)]
+    pub adhesion_falloff: Real,
     /// Start with the pores full of fluid at rest density (the pore fluid is sampled with the body).
     #[serde(default)]
     pub saturated: bool,

@@ -332,6 +332,20 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             1e9,
             "in [0, 1e9] Pa·s",
         )?;
+        in_range(
+            &format!("{field}.adhesion"),
+            b.adhesion,
+            0.0,
+            1e12,
+            "in [0, 1e12]",
+        )?;
+        in_range(
+            &format!("{field}.adhesion_falloff"),
+            b.adhesion_falloff,
+            0.0,
+            1.0,
+            "in [0, 1]",
+        )?;
         shape(&format!("{field}.shape"), &b.shape, dim, spacing)?;
         let (lo, hi) = b.shape.bounds(dim);
         particle_estimate += (0..dim)

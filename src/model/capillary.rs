@@ -1,0 +1,157 @@
+//! Capillary adhesion between the fluid and a porous skeleton, Eq. 11–15 of MODEL.md, as a term of the implicit
+//! velocity system (Eq. 23).
+//!
+//! ```text
+//! f_i = −Σ_k α(S_k) (m_ik/ρ_ik) W_ik x_ik,   α(S) = α₀ (1 − β_cap S),   f_k = −Σ_i f_{i←k}     (Eq. 11, 13, 14)
+//! m_ik = (m_i + m_k)/2,   ρ_ik = (ρ̃_i + (1 − φ_k) ρ_s⁰)/2
+//! ```
+//! (reading: `W`, not `∇W`; the solid enters with its rest bulk density, not its estimate). Each pair is a spring
+//! of stiffness `c_ik = α(S_k) m_ik W_ik / ρ_ik` pulling the fluid towards the skeleton. With
+//! `x^{n+1} ≈ x^n + Δt v^{n+1}` (Eq. 15) it splits into the implicit part `−Δt c_ik v_ik^{n+1}` (isotropic,
+//! symmetric negative definite: it stiffens `M − Δt F` and keeps strong adhesion stable) and the right-hand side
+//! `−c_ik x_ik^n`. The stiffness is frozen over the step (kernel and saturation of step n). The pair force is
+//! antisymmetric, so momentum is conserved. Solids are fixed for now: their velocities are known and go to the
+//! right-hand side.
+
+use super::implicit::VelocityTerm;
+use crate::math::{Matrix, Real, Vector};
+use crate::neighbors::NeighborList;
+use rayon::prelude::*;
+
+/// Per-particle inputs of the adhesion term.
+pub struct CapillaryInputs<'a, const D: usize> {
+    /// Fluid positions.
+    pub fluid_position: &'a [Vector<D>],
+    /// Fluid masses.
+    pub fluid_mass: &'a [Real],
+    /// Fluid densities of Eq. 4.
+    pub fluid_density: &'a [Real],
+    /// Solid positions.
+    pub solid_position: &'a [Vector<D>],
+    /// Solid velocities (known).
+    pub solid_velocity: &'a [Vector<D>],
+    /// Solid masses.
+    pub solid_mass: &'a [Real],
+    /// Rest bulk densities `(1 − φ_k) ρ_s⁰` of the solids.
+    pub solid_bulk_density: &'a [Real],
+    /// Saturations `S_k` of Eq. 12.
+    pub saturation: &'a [Real],
+    /// `α₀` of each solid particle's body.
+    pub adhesion: &'a [Real],
+    /// `β_cap` of each solid particle's body.
+    pub falloff: &'a [Real],
+}
+
+/// The adhesion term of one step.
+pub struct Capillary<'a, const D: usize> {
+    neighbors: &'a NeighborList<D>,
+    fluid_position: &'a [Vector<D>],
+    solid_position: &'a [Vector<D>],
+    solid_velocity: &'a [Vector<D>],
+    /// `c_ik = α(S_k) (m_ik/ρ_ik) W_ik` per fluid–solid pair.
+    stiffness: Vec<Real>,
+    dt: Real,
+}
+
+impl<'a, const D: usize> Capillary<'a, D> {
+    /// Builds the term for a step of length `dt` from the fluid–solid lists (kernel cache filled).
+    pub fn new(neighbors: &'a NeighborList<D>, inputs: &CapillaryInputs<'a, D>, dt: Real) -> Self {
+        let n = inputs.fluid_position.len();
+        let stiffness: Vec<Real> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                neighbors.range(i).map(move |p| {
+                    let k = neighbors.index(p);
+                    let alpha =
+                        inputs.adhesion[k] * (1.0 - inputs.falloff[k] * inputs.saturation[k]);
+                    let m = 0.5 * (inputs.fluid_mass[i] + inputs.solid_mass[k]);
+                    let rho = 0.5 * (inputs.fluid_density[i] + inputs.solid_bulk_density[k]);
+                    alpha * m / rho * neighbors.w(p)
+                })
+            })
+            .collect();
+        Self {
+            neighbors,
+            fluid_position: inputs.fluid_position,
+            solid_position: inputs.solid_position,
+            solid_velocity: inputs.solid_velocity,
+            stiffness,
+            dt,
+        }
+    }
+
+    /// The adhesion force on every fluid particle at the step's start positions (the explicit variant).
+    pub fn forces(&self, out: &mut [Vector<D>]) {
+        out.par_iter_mut().enumerate().for_each(|(i, o)| {
+            *o = Vector::<D>::zeros();
+            for p in self.neighbors.range(i) {
+                let k = self.neighbors.index(p);
+                *o -= (self.fluid_position[i] - self.solid_position[k]) * self.stiffness[p];
+            }
+        });
+    }
+
+    /// The force on the solids, summed per body: `−Σ_i f_i` with `f_i = −Σ_k c_ik (x_ik + Δt' v_ik)` for fluid
+    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one).
+    pub fn reaction_per_body(
+        &self,
+        v: &[Vector<D>],
+        implicit: bool,
+        body: &[u32],
+        bodies: usize,
+    ) -> Vec<Vector<D>> {
+        let h = if implicit { self.dt } else { 0.0 };
+        let mut out = vec![Vector::<D>::zeros(); bodies];
+        for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
+            for p in self.neighbors.range(i) {
+                let k = self.neighbors.index(p);
+                let x = xi - self.solid_position[k] + (vi - self.solid_velocity[k]) * h;
+                out[body[k] as usize] += x * self.stiffness[p];
+            }
+        }
+        out
+    }
+}
+
+impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
+    fn name(&self) -> &'static str {
+        "capillary"
+    }
+
+    /// `−Δt Σ_k c_ik v_i`.
+    fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        out[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, o)| {
+                let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
+                *o -= v[i] * (self.dt * c);
+            });
+    }
+
+    fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
+        diag[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, d)| {
+                let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
+                *d -= Matrix::<D>::identity() * (self.dt * c);
+            });
+    }
+
+    /// `−Σ_k c_ik (x_ik^n − Δt v_k)`.
+    fn add_rhs(&self, rhs: &mut [Vector<D>]) {
+        rhs[..self.fluid_position.len()]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, b)| {
+                for p in self.neighbors.range(i) {
+                    let k = self.neighbors.index(p);
+                    let x = self.fluid_position[i]
+                        - self.solid_position[k]
+                        - self.solid_velocity[k] * self.dt;
+                    *b -= x * self.stiffness[p];
+                }
+            });
+    }
+}

@@ -286,13 +286,25 @@ impl Study {
         scene: &Scene,
         observers: &mut [&mut dyn Observer<D>],
     ) -> Option<Simulation<D>> {
-        let mut sim = match Simulation::<D>::from_scene(scene) {
-            Ok(s) => s,
-            Err(e) => {
-                self.record_unstable(case, &format!("scene error: {e}"));
-                return None;
+        match self.try_simulate(case, scene, observers) {
+            Ok(sim) => Some(sim),
+            Err(message) => {
+                self.record_unstable(case, &message);
+                None
             }
-        };
+        }
+    }
+
+    /// [`simulate`](Self::simulate) for a case that is allowed to fail (a method shown to be unstable): the
+    /// reason comes back as the error, and nothing is recorded as a failed check.
+    pub fn try_simulate<const D: usize>(
+        &mut self,
+        case: &str,
+        scene: &Scene,
+        observers: &mut [&mut dyn Observer<D>],
+    ) -> Result<Simulation<D>, String> {
+        let mut sim =
+            Simulation::<D>::from_scene(scene).map_err(|e| format!("scene error: {e}"))?;
         println!(
             "{}: case {case}: {} fluid, {} solid, {} boundary particles",
             self.name,
@@ -319,15 +331,19 @@ impl Study {
             started.elapsed().as_secs_f64()
         );
         match result {
-            Ok(_) => Some(sim),
-            Err(RunError::Unstable(e)) => {
-                self.record_unstable(case, &e.to_string());
-                None
-            }
-            Err(e) => {
-                self.record_unstable(case, &format!("output failed: {e}"));
-                None
-            }
+            Ok(_) => Ok(sim),
+            Err(RunError::Unstable(e)) => Err(e.to_string()),
+            Err(e) => Err(format!("output failed: {e}")),
+        }
+    }
+
+    /// Writes a study-specific table `name` (CSV) into the output directory; a failure is reported, not fatal.
+    pub fn write_table(&self, name: &str, columns: Vec<Column>) {
+        let result = DataFrame::new_infer_height(columns)
+            .map_err(anyhow::Error::from)
+            .and_then(|mut df| write_csv(&mut df, &self.out_dir.join(name)));
+        if let Err(e) = result {
+            eprintln!("{}: cannot write {name}: {e:#}", self.name);
         }
     }
 

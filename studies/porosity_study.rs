@@ -14,9 +14,9 @@
 //! whatever φ and the resolution; the absorbed volume does not depend on it (only the time to get there does).
 //! Writes `absorption.csv` with columns `porosity,absorbed_fraction,expected_fraction,saturation_mean`.
 
-use polars::prelude::{Column, DataFrame};
+use polars::prelude::Column;
 use porous_sph::math::Real;
-use porous_sph::output::write_csv;
+use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::scene::{
     Boundary, BoxShape, FluidBlock, FluidMaterial, PorousBody, PressureSolverSettings, Scene,
     Shape, TankShape, TimeStep,
@@ -128,15 +128,6 @@ impl StudyConfig for Config {
     }
 }
 
-/// The Darcy drag coefficient `C_d` of MODEL.md for the cubic spline with support `h`.
-fn drag_coefficient(dim: usize, h: Real) -> Real {
-    if dim == 2 {
-        39.5 / (h * h)
-    } else {
-        37.0 / (h * h)
-    }
-}
-
 fn scene(c: &Config, porosity: Real) -> Scene {
     let d = c.dim;
     let h = 4.0 * c.particle_radius;
@@ -191,7 +182,7 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             porosity,
             solid_density: c.solid_density,
             kind: Default::default(),
-            drag: porosity * rho0 * g / (drag_coefficient(d, h) * c.drainage_speed),
+            drag: porosity * rho0 * g / (darcy_coefficient(d, h) * c.drainage_speed),
             adhesion: 0.0,
             adhesion_falloff: 0.0,
             saturated: false,
@@ -295,21 +286,15 @@ fn run_all<const D: usize>(study: &mut Study, c: &Config) {
         .filter_map(|p| soak::<D>(study, c, p))
         .collect();
     let col = |f: fn(&Soaked) -> Real| -> Vec<Real> { results.iter().map(f).collect() };
-    let mut df = match DataFrame::new_infer_height(vec![
-        Column::new("porosity".into(), col(|s| s.porosity)),
-        Column::new("absorbed_fraction".into(), col(|s| s.absorbed_fraction)),
-        Column::new("expected_fraction".into(), col(|s| s.porosity)),
-        Column::new("saturation_mean".into(), col(|s| s.saturation_mean)),
-    ]) {
-        Ok(df) => df,
-        Err(e) => {
-            eprintln!("{STUDY}: cannot build absorption.csv: {e}");
-            return;
-        }
-    };
-    if let Err(e) = write_csv(&mut df, &study.out_dir.join("absorption.csv")) {
-        eprintln!("{STUDY}: cannot write absorption.csv: {e:#}");
-    }
+    study.write_table(
+        "absorption.csv",
+        vec![
+            Column::new("porosity".into(), col(|s| s.porosity)),
+            Column::new("absorbed_fraction".into(), col(|s| s.absorbed_fraction)),
+            Column::new("expected_fraction".into(), col(|s| s.porosity)),
+            Column::new("saturation_mean".into(), col(|s| s.saturation_mean)),
+        ],
+    );
     let expected: Vec<[Real; 2]> = results.iter().map(|s| [s.porosity, s.porosity]).collect();
     let measured: Vec<[Real; 2]> = results
         .iter()

@@ -19,6 +19,14 @@ use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
 use rayon::prelude::*;
 
+/// The Darcy drag coefficient `C_d` of MODEL.md for the cubic spline with support `h`: Eq. 16 averages to the
+/// linear drag `−(C_d/φ) μ_por V_f u` per fluid particle, with `C_d ≈ 39.5/H²` in 2D and `37.0/H²` in 3D, so a
+/// saturated column drains under gravity at `u_∞ = φ ρ_f⁰ g / (C_d μ_por)` (checked by `seepage_study`).
+pub fn darcy_coefficient(dim: usize, support: Real) -> Real {
+    let c = if dim == 2 { 39.5 } else { 37.0 };
+    c / (support * support)
+}
+
 /// The drag term of one step, from the fluid–solid neighbour lists (kernel cache filled).
 pub struct Drag<'a, const D: usize> {
     neighbors: &'a NeighborList<D>,

@@ -23,6 +23,7 @@
 //! assert!(stats.pressure.converged);
 //! ```
 
+pub mod bodies;
 pub mod kernel;
 pub mod math;
 pub mod model;

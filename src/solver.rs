@@ -12,6 +12,7 @@
 //! [`StepStats`] report the time of each part, so the saving is visible. The solver knows nothing of outputs:
 //! observers read [`Simulation`]'s state through its accessors and the returned statistics.
 
+use crate::bodies::{self, RigidBody};
 use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
@@ -20,7 +21,7 @@ use crate::model::{capillary, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
-    self, Coupling, PressureSolverSettings, Scene, SceneError, Shape, TimeStep,
+    self, BodyKind, Boundary, Coupling, PressureSolverSettings, Scene, SceneError, Shape, TimeStep,
     VelocitySolverSettings,
 };
 use std::time::Instant;
@@ -49,9 +50,9 @@ pub struct StepStats {
     pub pressure: pressure::PressureStats,
     /// Implicit velocity solve (`None` when the scene has no implicit term).
     pub velocity: Option<implicit::CgStats>,
-    /// `Σ ½ m v²` after the step.
+    /// `Σ ½ m v²` of the fluid and the rigid bodies after the step.
     pub kinetic_energy: Real,
-    /// Largest particle speed after the step.
+    /// Largest particle speed (fluid and solid) after the step.
     pub max_speed: Real,
     /// Fluid volume (at rest density) inside porous bodies, m³ (m² in 2D); 0 without solids.
     pub absorbed_volume: Real,
@@ -76,6 +77,10 @@ pub struct BodyStats {
     pub drag: Vec<Real>,
     /// Capillary force of the fluid on the skeleton (Eq. 14), `D` components.
     pub adhesion: Vec<Real>,
+    /// Centre of mass (fixed bodies: the centroid of their particles), `D` components.
+    pub center: Vec<Real>,
+    /// Velocity of the centre of mass, `D` components.
+    pub velocity: Vec<Real>,
 }
 
 /// Wall-clock milliseconds per part of the step.
@@ -186,10 +191,17 @@ pub struct Simulation<const D: usize> {
     solid_saturated: Vec<bool>,
     /// Fluid-phase densities of Eq. 1 (fluid and walls) when solids exist; `fluid.density` holds Eq. 4.
     phase_density: Vec<Real>,
-    /// Drag reaction per body from the last velocity solve.
-    body_drag: Vec<Vector<D>>,
-    /// Capillary reaction per body from the last velocity solve.
-    body_adhesion: Vec<Vector<D>>,
+    /// Drag and capillary forces of the fluid on each solid particle from the last velocity solve, and the
+    /// pressure force (Eq. 17) from the last pressure solve.
+    solid_drag_force: Vec<Vector<D>>,
+    solid_adhesion_force: Vec<Vector<D>>,
+    solid_pressure_force: Vec<Vector<D>>,
+    /// `a_k` of the velocity-dependent coupling forces per solid particle (see `RigidBody::step`).
+    solid_damping: Vec<Real>,
+    /// The rigid bodies, with the index of their scene body.
+    rigid: Vec<(usize, RigidBody<D>)>,
+    /// The scene's walls (for rigid-body contact).
+    walls: Vec<Boundary>,
     /// `α₀`, `β_cap` and the rest bulk density `(1 − φ) ρ_s⁰` per solid particle.
     solid_adhesion: Vec<Real>,
     solid_falloff: Vec<Real>,
@@ -354,6 +366,26 @@ impl<const D: usize> Simulation<D> {
             .map(|&b| bodies[b as usize].drag)
             .collect();
         let skeleton_volume = (0..solid.len()).map(|k| solid.skeleton_volume(k)).collect();
+        // Particles of a body are contiguous (sampled in body order).
+        let rigid: Vec<(usize, RigidBody<D>)> = scene
+            .porous_bodies
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.kind == BodyKind::Rigid)
+            .map(|(b, _)| {
+                let first = solid
+                    .body
+                    .iter()
+                    .position(|&k| k as usize == b)
+                    .unwrap_or(0);
+                let n = bodies[b].particles;
+                let range = first..first + n;
+                (
+                    b,
+                    RigidBody::new(first, &solid.position[range.clone()], &solid.mass[range]),
+                )
+            })
+            .collect();
         Ok(Self {
             settings: Settings {
                 particle_radius: r,
@@ -373,8 +405,12 @@ impl<const D: usize> Simulation<D> {
             fluid_fluid: NeighborList::default(),
             fluid_boundary: NeighborList::default(),
             boundary_fluid: NeighborList::default(),
-            body_drag: vec![Vector::<D>::zeros(); bodies.len()],
-            body_adhesion: vec![Vector::<D>::zeros(); bodies.len()],
+            solid_drag_force: vec![Vector::<D>::zeros(); solid.len()],
+            solid_adhesion_force: vec![Vector::<D>::zeros(); solid.len()],
+            solid_pressure_force: vec![Vector::<D>::zeros(); solid.len()],
+            solid_damping: vec![0.0; solid.len()],
+            rigid,
+            walls: scene.boundaries.clone(),
             solid_adhesion: solid
                 .body
                 .iter()
@@ -505,7 +541,9 @@ impl<const D: usize> Simulation<D> {
                 max_dt,
             } => {
                 let v = &self.fluid.velocity;
-                let vmax = max_deterministic(v.len(), |i| v[i].norm());
+                let sv = &self.solid.velocity;
+                let vmax = max_deterministic(v.len(), |i| v[i].norm())
+                    .max(max_deterministic(sv.len(), |k| sv[k].norm()));
                 let dt = if vmax > 0.0 {
                     number * 2.0 * self.settings.particle_radius / vmax
                 } else {
@@ -536,6 +574,9 @@ impl<const D: usize> Simulation<D> {
         self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
         if self.has_solids() {
             let t = Instant::now();
+            if !self.rigid.is_empty() {
+                self.solid_grid = Grid::build(&self.solid.position, h);
+            }
             let s = &self.solid.position;
             self.fluid_solid = NeighborList::build(x, s, &self.solid_grid, h, false);
             self.fluid_solid.cache_kernel(x, s, &self.kernel);
@@ -746,14 +787,27 @@ impl<const D: usize> Simulation<D> {
         } else {
             &self.fluid.velocity
         };
-        self.body_drag = match &drag {
-            Some(d) => d.reaction_per_body(used, &self.solid.body, self.bodies.len()),
-            None => vec![Vector::<D>::zeros(); self.bodies.len()],
-        };
-        self.body_adhesion = match &capillary {
-            Some(c) => c.reaction_per_body(used, !explicit, &self.solid.body, self.bodies.len()),
-            None => vec![Vector::<D>::zeros(); self.bodies.len()],
-        };
+        let ns = self.solid.len();
+        self.solid_drag_force.resize(ns, Vector::<D>::zeros());
+        self.solid_adhesion_force.resize(ns, Vector::<D>::zeros());
+        match &drag {
+            Some(d) => d.reactions(used, &mut self.solid_drag_force),
+            None => self.solid_drag_force.fill(Vector::<D>::zeros()),
+        }
+        self.solid_damping.clear();
+        self.solid_damping.resize(ns, 0.0);
+        if !self.rigid.is_empty() {
+            if let Some(d) = &drag {
+                d.add_solid_damping(&mut self.solid_damping);
+            }
+            if let (Some(c), false) = (&capillary, explicit) {
+                c.add_solid_damping(&mut self.solid_damping);
+            }
+        }
+        match &capillary {
+            Some(c) => c.reactions(used, !explicit, &mut self.solid_adhesion_force),
+            None => self.solid_adhesion_force.fill(Vector::<D>::zeros()),
+        }
         drop(terms);
         drop(visc);
         drop(drag);
@@ -796,41 +850,90 @@ impl<const D: usize> Simulation<D> {
     }
 
     /// What the fluid does to each porous body after the pressure solve: absorbed volume, saturation, Eq. 17
-    /// buoyancy and the drag of the velocity solve.
+    /// buoyancy and the drag and adhesion of the velocity solve.
     fn body_stats(&self) -> Vec<BodyStats> {
-        let view = self.pressure_view(&self.fluid.velocity);
-        let buoyancy = pressure::buoyancy_per_body(
-            &view,
-            &self.fluid.pressure,
-            &self.solid.pressure,
-            &self.solid.body,
-            self.bodies.len(),
-        );
+        let n = self.bodies.len();
+        let body = &self.solid.body;
+        let buoyancy = bodies::sum_per_body(&self.solid_pressure_force, body, n);
+        let drag = bodies::sum_per_body(&self.solid_drag_force, body, n);
+        let adhesion = bodies::sum_per_body(&self.solid_adhesion_force, body, n);
         let rho0 = self.settings.rest_density;
+        let components = |v: &Vector<D>| v.iter().copied().collect::<Vec<Real>>();
         self.bodies
             .iter()
             .enumerate()
-            .map(|(b, body)| {
+            .map(|(b, shape_body)| {
+                let rigid = self.rigid.iter().find(|(k, _)| *k == b).map(|(_, r)| r);
                 let absorbed = (0..self.fluid.len())
-                    .filter(|&i| body.shape.contains(&self.fluid.position[i]))
+                    .filter(|&i| {
+                        let x = self.fluid.position[i];
+                        let x = rigid.map_or(x, |r| r.to_initial_frame(&x));
+                        shape_body.shape.contains(&x)
+                    })
                     .map(|i| self.fluid.mass[i] / rho0)
                     .sum::<Real>();
-                let (sum, n) = self
-                    .solid
-                    .body
+                let (sum, count) = body
                     .iter()
                     .zip(&self.solid.saturation)
                     .filter(|(&k, _)| k as usize == b)
                     .fold((0.0, 0usize), |(s, n), (_, &x)| (s + x, n + 1));
+                let (center, velocity) = match rigid {
+                    Some(r) => (r.center, r.velocity),
+                    None => {
+                        let x: Vec<&Vector<D>> = body
+                            .iter()
+                            .zip(&self.solid.position)
+                            .filter(|(&k, _)| k as usize == b)
+                            .map(|(_, x)| x)
+                            .collect();
+                        let c = x.iter().copied().sum::<Vector<D>>() / x.len().max(1) as Real;
+                        (c, Vector::<D>::zeros())
+                    }
+                };
                 BodyStats {
                     absorbed_volume: absorbed,
-                    saturation_mean: sum / n.max(1) as Real,
-                    buoyancy: buoyancy[b].iter().copied().collect(),
-                    drag: self.body_drag[b].iter().copied().collect(),
-                    adhesion: self.body_adhesion[b].iter().copied().collect(),
+                    saturation_mean: sum / count.max(1) as Real,
+                    buoyancy: components(&buoyancy[b]),
+                    drag: components(&drag[b]),
+                    adhesion: components(&adhesion[b]),
+                    center: components(&center),
+                    velocity: components(&velocity),
                 }
             })
             .collect()
+    }
+
+    /// Moves the rigid bodies by one step under gravity and the fluid's forces on their particles, and writes
+    /// their particles' positions and velocities (see [`crate::bodies`]).
+    fn move_rigid_bodies(&mut self, dt: Real) {
+        let g = self.settings.gravity;
+        let r = self.settings.particle_radius;
+        for (_, body) in &mut self.rigid {
+            let range = body.first..body.first + body.len();
+            let forces: Vec<Vector<D>> = range
+                .clone()
+                .map(|k| {
+                    self.solid_pressure_force[k]
+                        + self.solid_drag_force[k]
+                        + self.solid_adhesion_force[k]
+                })
+                .collect();
+            let total = forces.iter().sum::<Vector<D>>() + g * body.mass;
+            body.step(
+                total,
+                &self.solid.position[range.clone()],
+                &forces,
+                &self.solid_damping[range.clone()],
+                &self.walls,
+                r,
+                dt,
+            );
+            let (x, v) = (
+                &mut self.solid.position[range.clone()],
+                &mut self.solid.velocity[range],
+            );
+            body.place(x, v);
+        }
     }
 
     /// The fluid state the pressure solve reads, with fluid velocities `velocity`.
@@ -887,6 +990,15 @@ impl<const D: usize> Simulation<D> {
         let pressure = self.solve_pressure(dt);
         let t4 = Instant::now();
         let bodies = if self.has_solids() {
+            let mut forces = std::mem::take(&mut self.solid_pressure_force);
+            forces.resize(self.solid.len(), Vector::<D>::zeros());
+            pressure::skeleton_forces(
+                &self.pressure_view(&self.fluid.velocity),
+                &self.fluid.pressure,
+                &self.solid.pressure,
+                &mut forces,
+            );
+            self.solid_pressure_force = forces;
             let b = self.body_stats();
             self.porous_ms += ms_since(t4);
             b
@@ -894,11 +1006,21 @@ impl<const D: usize> Simulation<D> {
             Vec::new()
         };
         self.integrate(dt);
+        if !self.rigid.is_empty() {
+            self.move_rigid_bodies(dt);
+        }
         self.step += 1;
         self.time += dt;
         let (v, m) = (&self.fluid.velocity, &self.fluid.mass);
-        let kinetic_energy = sum_deterministic(v.len(), |i| 0.5 * m[i] * v[i].norm_squared());
-        let max_speed = max_deterministic(v.len(), |i| v[i].norm());
+        let kinetic_energy = sum_deterministic(v.len(), |i| 0.5 * m[i] * v[i].norm_squared())
+            + self
+                .rigid
+                .iter()
+                .map(|(_, b)| b.kinetic_energy())
+                .sum::<Real>();
+        let sv = &self.solid.velocity;
+        let max_speed = max_deterministic(v.len(), |i| v[i].norm())
+            .max(max_deterministic(sv.len(), |k| sv[k].norm()));
         self.check_stability(max_speed)?;
         let t5 = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
@@ -934,29 +1056,35 @@ impl<const D: usize> Simulation<D> {
         if max_speed.is_finite() && max_speed <= self.settings.runaway_speed {
             return Ok(());
         }
-        let f = &self.fluid;
-        let bad = (0..f.len())
-            .find(|&i| {
-                !f.position[i].iter().all(|c| c.is_finite())
-                    || !f.velocity[i].iter().all(|c| c.is_finite())
-                    || f.velocity[i].norm() > self.settings.runaway_speed
-            })
-            .unwrap_or(0);
-        let speed = f.velocity[bad].norm();
-        let reason = if speed.is_finite() && f.position[bad].iter().all(|c| c.is_finite()) {
-            format!(
-                "speed {speed:.3e} m/s exceeds the runaway limit {:.3e} m/s",
-                self.settings.runaway_speed
-            )
+        let limit = self.settings.runaway_speed;
+        let bad = |x: &Vector<D>, v: &Vector<D>| {
+            !x.iter().all(|c| c.is_finite()) || !v.iter().all(|c| c.is_finite()) || v.norm() > limit
+        };
+        let (f, s) = (&self.fluid, &self.solid);
+        let (what, id, x, v) = match (0..f.len()).find(|&i| bad(&f.position[i], &f.velocity[i])) {
+            Some(i) => ("", f.id[i], f.position[i], f.velocity[i]),
+            None => match (0..s.len()).find(|&k| bad(&s.position[k], &s.velocity[k])) {
+                Some(k) => ("solid ", s.id[k], s.position[k], s.velocity[k]),
+                None => (
+                    "",
+                    f.id.first().copied().unwrap_or(0),
+                    Vector::<D>::zeros(),
+                    Vector::<D>::zeros(),
+                ),
+            },
+        };
+        let speed = v.norm();
+        let reason = if speed.is_finite() && x.iter().all(|c| c.is_finite()) {
+            format!("{what}speed {speed:.3e} m/s exceeds the runaway limit {limit:.3e} m/s")
         } else {
-            "non-finite position or velocity (NaN/inf)".to_string()
+            format!("non-finite {what}position or velocity (NaN/inf)")
         };
         Err(SimError::Unstable {
             step: self.step,
             time: self.time,
             reason,
-            id: f.id[bad],
-            position: f.position[bad].iter().copied().collect(),
+            id,
+            position: x.iter().copied().collect(),
         })
     }
 }

@@ -158,10 +158,11 @@ impl Lcg {
 
 #[test]
 fn coupling_forces_cancel_between_fluid_and_solid() {
+    use porous_sph::bodies::sum_per_body;
     use porous_sph::kernel::CubicSpline;
     use porous_sph::model::drag::{Drag, DragInputs};
     use porous_sph::model::pressure::{
-        buoyancy_per_body, pressure_accelerations, FluidView, StaticSamples,
+        pressure_accelerations, skeleton_forces, FluidView, StaticSamples,
     };
     use porous_sph::neighbors::{Grid, NeighborList};
     const D: usize = 3;
@@ -209,7 +210,9 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     );
     let mut f = vec![Vector::<D>::zeros(); nf];
     drag.forces(&vf, &mut f);
-    let reaction = drag.reaction_per_body(&vf, &body, 3);
+    let mut reaction = vec![Vector::<D>::zeros(); ns];
+    drag.reactions(&vf, &mut reaction);
+    let reaction = sum_per_body(&reaction, &body, 3);
     let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
     assert!(
         total.norm() <= 1e-10 * magnitude(&f),
@@ -244,7 +247,9 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     let mut f = vec![Vector::<D>::zeros(); nf];
     cap.add_product(&vf, &mut f);
     cap.add_rhs(&mut f);
-    let reaction = cap.reaction_per_body(&vf, true, &body, 3);
+    let mut reaction = vec![Vector::<D>::zeros(); ns];
+    cap.reactions(&vf, true, &mut reaction);
+    let reaction = sum_per_body(&reaction, &body, 3);
     let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
     assert!(
         total.norm() <= 1e-10 * magnitude(&f),
@@ -290,11 +295,70 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     let mut a = vec![Vector::<D>::zeros(); nf];
     pressure_accelerations(&view, &p, &[], &p_s, &mut a);
     let on_fluid: Vec<Vector<D>> = a.iter().zip(&mf).map(|(a, m)| a * *m).collect();
-    let buoyancy = buoyancy_per_body(&view, &p, &p_s, &body, 3);
+    let mut buoyancy = vec![Vector::<D>::zeros(); ns];
+    skeleton_forces(&view, &p, &p_s, &mut buoyancy);
+    let buoyancy = sum_per_body(&buoyancy, &body, 3);
     let total: Vector<D> = on_fluid.iter().sum::<Vector<D>>() + buoyancy.iter().sum::<Vector<D>>();
     assert!(
         total.norm() <= 1e-10 * magnitude(&on_fluid),
         "pressure: net {total:?} of {}",
         magnitude(&on_fluid)
     );
+}
+
+/// A 2D tank with water up to 0.3 m and a dry rigid porous box [0.2, 0.4]² (half submerged) of solid density
+/// `rho_s` and porosity 0.5.
+fn floating_box_2d(rho_s: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 2, "particle_radius": 0.01, "end_time": 2.0,
+        "time_step": {{"cfl": {{"number": 0.4, "min_dt": 1e-6, "max_dt": 0.001}}}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": 0.5}},
+        "pressure_solver": {{"tolerance": 1e-4, "max_iterations": 500}},
+        "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.6, 0.3]}}],
+        "porous_bodies": [{{"shape": {{"box": {{"min": [0.2, 0.2], "max": [0.4, 0.4]}}}},
+            "porosity": 0.5, "solid_density": {rho_s}, "drag": 10.0, "kind": "rigid"}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.6, 0.6], "open_top": true}}}}]
+    }}"#
+    ))
+    .unwrap()
+}
+
+#[test]
+fn rigid_porous_bodies_sink_or_float_after_their_solid_density() {
+    // Archimedes (MODEL.md): a porous body floats iff ρ_s⁰ < ρ_f⁰, whatever its porosity.
+    for (rho_s, sinks) in [(1500.0, true), (500.0, false)] {
+        let mut sim = Simulation::<2>::from_scene(&floating_box_2d(rho_s)).unwrap();
+        let y0 = 0.3;
+        let mut last = None;
+        while sim.time() < 2.0 {
+            last = Some(sim.step().unwrap());
+        }
+        let body = &last.unwrap().bodies[0];
+        let y = body.center[1];
+        let s = sim.solid();
+        // The body never enters the walls (contact keeps every particle r from the floor and the sides).
+        for x in &s.position {
+            assert!(
+                x[1] >= 0.01 - 1e-9 && x[0] >= 0.01 - 1e-9 && x[0] <= 0.59 + 1e-9,
+                "{x:?}"
+            );
+        }
+        if sinks {
+            assert!(
+                y < y0 - 0.08,
+                "ρ_s = {rho_s}: centre at {y} should have sunk from {y0}"
+            );
+        } else {
+            assert!(
+                y > y0 - 0.03,
+                "ρ_s = {rho_s}: centre at {y} should float near {y0}"
+            );
+            let top = s.position.iter().map(|x| x[1]).fold(Real::MIN, Real::max);
+            assert!(
+                top > 0.33,
+                "ρ_s = {rho_s}: the top {top} should stay above the water"
+            );
+        }
+    }
 }

@@ -91,25 +91,28 @@ impl<'a, const D: usize> Capillary<'a, D> {
         });
     }
 
-    /// The force on the solids, summed per body: `−Σ_i f_i` with `f_i = −Σ_k c_ik (x_ik + Δt' v_ik)` for fluid
-    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one).
-    pub fn reaction_per_body(
-        &self,
-        v: &[Vector<D>],
-        implicit: bool,
-        body: &[u32],
-        bodies: usize,
-    ) -> Vec<Vector<D>> {
+    /// `Δt Σ_i c_ik` per solid particle, added to `out`: the implicit adhesion springs' resistance to a change of
+    /// the solid's own velocity (for the implicit update of rigid bodies).
+    pub fn add_solid_damping(&self, out: &mut [Real]) {
+        for i in 0..self.fluid_position.len() {
+            for p in self.neighbors.range(i) {
+                out[self.neighbors.index(p)] += self.dt * self.stiffness[p];
+            }
+        }
+    }
+
+    /// The force on each solid particle (Eq. 14), `−Σ_i f_{i←k}` with `f_{i←k} = −c_ik (x_ik + Δt' v_ik)` for fluid
+    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one), written into `out`.
+    pub fn reactions(&self, v: &[Vector<D>], implicit: bool, out: &mut [Vector<D>]) {
         let h = if implicit { self.dt } else { 0.0 };
-        let mut out = vec![Vector::<D>::zeros(); bodies];
+        out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
         for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
             for p in self.neighbors.range(i) {
                 let k = self.neighbors.index(p);
                 let x = xi - self.solid_position[k] + (vi - self.solid_velocity[k]) * h;
-                out[body[k] as usize] += x * self.stiffness[p];
+                out[k] += x * self.stiffness[p];
             }
         }
-        out
     }
 }
 

@@ -106,23 +106,28 @@ impl<'a, const D: usize> Drag<'a, D> {
         f
     }
 
-    /// The total drag force the fluid exerts on the solids, `−Σ_i f_i` (Eq. 16's reaction), for velocities `v`,
-    /// summed per body with `body[k]` the body of solid `k`.
-    pub fn reaction_per_body(
-        &self,
-        v: &[Vector<D>],
-        body: &[u32],
-        bodies: usize,
-    ) -> Vec<Vector<D>> {
-        let mut out = vec![Vector::<D>::zeros(); bodies];
+    /// `a_k = tr(−∂f_k/∂v_k)/D = −Σ_i g_ik·x_ik / D ≥ 0` per solid particle, added to `out`: how strongly the drag
+    /// resists a change of the solid's own velocity (for the implicit update of rigid bodies).
+    pub fn add_solid_damping(&self, out: &mut [Real]) {
+        for (i, xi) in self.fluid_position.iter().enumerate() {
+            for p in self.neighbors.range(i) {
+                let k = self.neighbors.index(p);
+                out[k] -= self.pair[p].dot(&(xi - self.solid_position[k])) / D as Real;
+            }
+        }
+    }
+
+    /// The drag force the fluid exerts on each solid particle (Eq. 16's reaction, `−Σ_i f_{i←k}`) for fluid
+    /// velocities `v`, written into `out` (one entry per solid particle).
+    pub fn reactions(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
         for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
             for p in self.neighbors.range(i) {
                 let k = self.neighbors.index(p);
                 let x = xi - self.solid_position[k];
-                out[body[k] as usize] -= self.pair[p] * (vi - self.solid_velocity[k]).dot(&x);
+                out[k] -= self.pair[p] * (vi - self.solid_velocity[k]).dot(&x);
             }
         }
-        out
     }
 }
 

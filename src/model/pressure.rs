@@ -486,15 +486,14 @@ pub fn solve<const D: usize>(
 
 /// Eq. 17, extended by the pore pressure: the pressure force of the fluid on each skeleton sample,
 /// `f_k = Σ_i m_i ρ⁰ V_k^s (p_i/ρ̃_i² + p_k/ρ⁰²) ∇W_ik` with `V_k^s = (1 − φ_k) V_k`, the exact reaction of the
-/// skeleton term of the fluid's pressure acceleration (so the pair forces cancel). Summed per body.
-pub fn buoyancy_per_body<const D: usize>(
+/// skeleton term of the fluid's pressure acceleration (so the pair forces cancel), written into `out`.
+pub fn skeleton_forces<const D: usize>(
     fluid: &FluidView<'_, D>,
     pressure: &[Real],
     solid_pressure: &[Real],
-    body: &[u32],
-    bodies: usize,
-) -> Vec<Vector<D>> {
-    let mut out = vec![Vector::<D>::zeros(); bodies];
+    out: &mut [Vector<D>],
+) {
+    out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
     let rho0 = fluid.rest_density;
     let set = &fluid.solids;
     let list = set.from_fluid;
@@ -502,10 +501,8 @@ pub fn buoyancy_per_body<const D: usize>(
         let q = pi / (fluid.density[i] * fluid.density[i]);
         for p in list.range(i) {
             let k = list.index(p);
-            let f = list.grad_w(p)
+            out[k] += list.grad_w(p)
                 * (fluid.mass[i] * rho0 * set.volume[k] * (q + solid_pressure[k] / (rho0 * rho0)));
-            out[body[k] as usize] += f;
         }
     }
-    out
 }

@@ -266,6 +266,9 @@ pub enum BodyKind {
     /// Never moves (a dam, a filter): no solid velocities, no solid pressure solve.
     #[default]
     Fixed,
+    /// Moves as one rigid body under gravity, the fluid's pressure, drag and adhesion forces, and contact with the
+    /// container (see `bodies`).
+    Rigid,
 }
 
 /// A porous solid body (MODEL.md "Sampling and masses", Sec. 3.1–3.3).

@@ -1,0 +1,374 @@
+//! Rigid porous bodies: the motion of a body as a whole under gravity, the fluid's forces and contact with the
+//! container.
+//!
+//! One code path for 2D and 3D: rotations are `D × D` orthogonal matrices `R` (body → world) and angular velocity
+//! and momentum are skew-symmetric matrices `Ω`, `L` (in 3D `Ω v = ω × v`; in 2D the one entry `Ω₁₀ = ω`). For
+//! particle offsets `r_k = x_k − c` the angular momentum is `L = Σ m_k (r_k v_kᵀ − v_k r_kᵀ) = −(S Ω + Ω S)` with the
+//! second moment `S = Σ m_k r_k r_kᵀ = R S₀ Rᵀ`; in the eigenbasis of `S` this gives `Ω'_ij = −L'_ij / (s_i + s_j)`,
+//! which is the inverse inertia in both dimensions. A step (symplectic Euler, like the fluid):
+//! ```text
+//! V ← V + Δt F / M,   L ← L + Δt T,   T = Σ_k (r_k f_kᵀ − f_k r_kᵀ),   Ω = Ω(L, R)
+//! R ← cay(Ω Δt) R,    c ← c + Δt V,   x_k = c + R r_k⁰,   v_k = V + Ω (x_k − c)
+//! ```
+//! with the Cayley map `cay(A) = (I − A/2)⁻¹ (I + A/2)`, which is exactly orthogonal for skew `A`, so the body
+//! never shears or grows. Angular momentum is conserved exactly when no torque acts.
+//!
+//! **Contact** with tanks and obstacles is resolved on the linear motion: after the step every particle must keep
+//! its radius `r` from each wall face; the body is moved out by the largest penetration along each face normal and
+//! its velocity into that face is removed (inelastic, frictionless). Contact exerts no torque (a simplification:
+//! a tipping box on the floor does not roll over by contact); the fluid's forces and gravity do act on rotation.
+
+use crate::math::{Matrix, Real, Vector};
+use crate::scene::Boundary;
+
+/// A rigid body made of solid particles `first..first + offsets.len()`.
+#[derive(Clone, Debug)]
+pub struct RigidBody<const D: usize> {
+    /// Index of its first solid particle.
+    pub first: usize,
+    /// Total mass `Σ m_k`.
+    pub mass: Real,
+    /// Centre of mass.
+    pub center: Vector<D>,
+    /// Centre of mass at the start.
+    initial_center: Vector<D>,
+    /// Velocity of the centre of mass.
+    pub velocity: Vector<D>,
+    /// Rotation from the body frame to the world.
+    pub rotation: Matrix<D>,
+    /// Angular momentum about the centre of mass (skew-symmetric).
+    pub angular_momentum: Matrix<D>,
+    /// Particle offsets from the centre of mass in the body frame.
+    offsets: Vec<Vector<D>>,
+    /// Particle masses.
+    masses: Vec<Real>,
+    /// `S₀ = Σ m r⁰ r⁰ᵀ` in the body frame.
+    second_moment: Matrix<D>,
+}
+
+impl<const D: usize> RigidBody<D> {
+    /// A body at rest made of the particles at `positions` (indices from `first`) with masses `masses`.
+    pub fn new(first: usize, positions: &[Vector<D>], masses: &[Real]) -> Self {
+        let mass: Real = masses.iter().sum();
+        let center = positions
+            .iter()
+            .zip(masses)
+            .map(|(x, m)| x * *m)
+            .sum::<Vector<D>>()
+            / mass;
+        let offsets: Vec<Vector<D>> = positions.iter().map(|x| x - center).collect();
+        let second_moment = offsets
+            .iter()
+            .zip(masses)
+            .map(|(r, m)| r * r.transpose() * *m)
+            .sum();
+        Self {
+            first,
+            mass,
+            center,
+            initial_center: center,
+            velocity: Vector::<D>::zeros(),
+            rotation: Matrix::<D>::identity(),
+            angular_momentum: Matrix::<D>::zeros(),
+            offsets,
+            masses: masses.to_vec(),
+            second_moment,
+        }
+    }
+
+    /// The point of the body's initial placement that is now at `x` (for shape tests on a moved body).
+    pub fn to_initial_frame(&self, x: &Vector<D>) -> Vector<D> {
+        self.initial_center + self.rotation.transpose() * (x - self.center)
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.offsets.len()
+    }
+
+    /// True if the body has no particle.
+    pub fn is_empty(&self) -> bool {
+        self.offsets.is_empty()
+    }
+
+    /// Angular velocity (skew-symmetric) from the angular momentum and the current orientation.
+    pub fn angular_velocity(&self) -> Matrix<D> {
+        let s = self.rotation * self.second_moment * self.rotation.transpose();
+        inverse_inertia(&s, &self.angular_momentum)
+    }
+
+    /// Kinetic energy `½ M V² + ½ Σ m |Ω r|²`.
+    pub fn kinetic_energy(&self) -> Real {
+        let w = self.angular_velocity();
+        let rot: Real = self
+            .offsets
+            .iter()
+            .zip(&self.masses)
+            .map(|(r0, m)| 0.5 * m * (w * (self.rotation * r0)).norm_squared())
+            .sum();
+        0.5 * self.mass * self.velocity.norm_squared() + rot
+    }
+
+    /// Advances the body by `dt` under the total force `force` and the per-particle forces `particle_forces`
+    /// (for the torque; their sum must be included in `force`), then resolves contact with `walls` for
+    /// particles of radius `radius`.
+    ///
+    /// `damping[k] ≥ 0` is how strongly the fluid's velocity-dependent forces (drag, implicit adhesion) resist a
+    /// change of particle `k`'s velocity, `f_k(v') ≈ f_k(v) − a_k (v' − v)`. The update is implicit in it: the
+    /// linear velocity solves `(M + Δt Σ a_k) ΔV = Δt F` and the angular one `S̃ ΔΩ + ΔΩ S̃ = −Δt T` with
+    /// `S̃ = S + Δt Σ a_k r_k r_kᵀ`, so that a light body in a strongly dragging fluid does not overshoot (the
+    /// fluid's forces are evaluated with the body's velocity at the start of the step). The cross term between
+    /// translation and rotation, `Σ a_k r_k`, is left out (zero for a body with uniform damping about its centre).
+    #[allow(clippy::too_many_arguments)] // the step's inputs are distinct physical quantities
+    pub fn step(
+        &mut self,
+        force: Vector<D>,
+        positions: &[Vector<D>],
+        particle_forces: &[Vector<D>],
+        damping: &[Real],
+        walls: &[Boundary],
+        radius: Real,
+        dt: Real,
+    ) {
+        let mut torque = Matrix::<D>::zeros();
+        let mut s_damp = Matrix::<D>::zeros();
+        let mut total_damping = 0.0;
+        for ((x, f), a) in positions.iter().zip(particle_forces).zip(damping) {
+            let r = x - self.center;
+            torque += r * f.transpose() - f * r.transpose();
+            s_damp += r * r.transpose() * *a;
+            total_damping += a;
+        }
+        self.velocity += force * (dt / (self.mass + dt * total_damping));
+        let s = self.rotation * self.second_moment * self.rotation.transpose();
+        let w = inverse_inertia(&s, &self.angular_momentum)
+            + inverse_inertia(&(s + s_damp * dt), &(torque * dt));
+        self.angular_momentum = -(s * w + w * s);
+        let half = w * (0.5 * dt);
+        let id = Matrix::<D>::identity();
+        if let Some(inv) = (id - half).try_inverse() {
+            self.rotation = inv * (id + half) * self.rotation;
+        }
+        self.center += self.velocity * dt;
+        self.resolve_contact(walls, radius);
+    }
+
+    /// Moves the body out of the walls and removes its velocity into them (see the module docs).
+    fn resolve_contact(&mut self, walls: &[Boundary], radius: Real) {
+        // Largest push needed along +e_d (index d) and −e_d (index D + d).
+        let mut push = [0.0 as Real; 6];
+        for r0 in &self.offsets {
+            let x = self.center + self.rotation * r0;
+            for wall in walls {
+                match wall {
+                    Boundary::Tank(t) => {
+                        for d in 0..D {
+                            push[d] = push[d].max(t.min[d] + radius - x[d]);
+                            if !(t.open_top && d == D - 1) {
+                                push[D + d] = push[D + d].max(x[d] - (t.max[d] - radius));
+                            }
+                        }
+                    }
+                    Boundary::Box(b) => {
+                        // Inside the obstacle grown by r: out along the axis of least penetration.
+                        let mut best: Option<(usize, Real, bool)> = None;
+                        for d in 0..D {
+                            let below = x[d] - (b.min[d] - radius);
+                            let above = (b.max[d] + radius) - x[d];
+                            if below <= 0.0 || above <= 0.0 {
+                                best = None;
+                                break;
+                            }
+                            let (depth, up) = if above < below {
+                                (above, true)
+                            } else {
+                                (below, false)
+                            };
+                            if best.is_none_or(|(_, p, _)| depth < p) {
+                                best = Some((d, depth, up));
+                            }
+                        }
+                        if let Some((d, depth, up)) = best {
+                            let slot = if up { d } else { D + d };
+                            push[slot] = push[slot].max(depth);
+                        }
+                    }
+                }
+            }
+        }
+        for d in 0..D {
+            let (up, down) = (push[d], push[D + d]);
+            if up > 0.0 {
+                self.center[d] += up;
+                self.velocity[d] = self.velocity[d].max(0.0);
+            }
+            if down > 0.0 {
+                self.center[d] -= down;
+                self.velocity[d] = self.velocity[d].min(0.0);
+            }
+        }
+    }
+
+    /// Writes the particles' positions and velocities.
+    pub fn place(&self, positions: &mut [Vector<D>], velocities: &mut [Vector<D>]) {
+        let w = self.angular_velocity();
+        for ((x, v), r0) in positions.iter_mut().zip(velocities).zip(&self.offsets) {
+            let r = self.rotation * r0;
+            *x = self.center + r;
+            *v = self.velocity + w * r;
+        }
+    }
+}
+
+/// The skew-symmetric `Ω` with `S Ω + Ω S = −L` for a symmetric second moment `S` and a skew-symmetric `L`,
+/// solved on the `D(D−1)/2` independent components (1 in 2D, 3 in 3D); zero if `S` is singular.
+fn inverse_inertia<const D: usize>(s: &Matrix<D>, l: &Matrix<D>) -> Matrix<D> {
+    let pairs: Vec<(usize, usize)> = (0..D)
+        .flat_map(|a| (a + 1..D).map(move |b| (a, b)))
+        .collect();
+    let n = pairs.len();
+    let basis = |&(a, b): &(usize, usize)| {
+        let mut e = Matrix::<D>::zeros();
+        e[(a, b)] = 1.0;
+        e[(b, a)] = -1.0;
+        e
+    };
+    let mut system = nalgebra::DMatrix::<Real>::zeros(n, n);
+    for (col, p) in pairs.iter().enumerate() {
+        let e = basis(p);
+        let image = s * e + e * s;
+        for (row, &(a, b)) in pairs.iter().enumerate() {
+            system[(row, col)] = image[(a, b)];
+        }
+    }
+    let rhs = nalgebra::DVector::<Real>::from_iterator(n, pairs.iter().map(|&(a, b)| -l[(a, b)]));
+    match system.lu().solve(&rhs) {
+        Some(w) => pairs.iter().zip(w.iter()).map(|(p, w)| basis(p) * *w).sum(),
+        None => Matrix::<D>::zeros(),
+    }
+}
+
+/// Sums per-particle forces per body (`body[k]` the body of particle `k`).
+pub fn sum_per_body<const D: usize>(
+    forces: &[Vector<D>],
+    body: &[u32],
+    bodies: usize,
+) -> Vec<Vector<D>> {
+    let mut out = vec![Vector::<D>::zeros(); bodies];
+    for (f, &b) in forces.iter().zip(body) {
+        out[b as usize] += f;
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud<const D: usize>() -> (Vec<Vector<D>>, Vec<Real>) {
+        let mut x = Vec::new();
+        let mut m = Vec::new();
+        for k in 0..40 {
+            let t = k as Real;
+            x.push(Vector::<D>::from_fn(|d, _| {
+                ((t + 1.0) * (0.37 + 0.21 * d as Real)).sin() * (1.0 + d as Real)
+            }));
+            m.push(1.0 + 0.5 * (t * 0.7).cos());
+        }
+        (x, m)
+    }
+
+    fn spin_conserves_angular_momentum_and_energy<const D: usize>() {
+        let (x, m) = cloud::<D>();
+        let mut body = RigidBody::<D>::new(0, &x, &m);
+        // A kick: angular momentum from a torque impulse.
+        let mut l = Matrix::<D>::zeros();
+        l[(1, 0)] = 3.0;
+        l[(0, 1)] = -3.0;
+        if D == 3 {
+            l[(2, 0)] = 1.0;
+            l[(0, 2)] = -1.0;
+        }
+        body.angular_momentum = l;
+        let e0 = body.kinetic_energy();
+        let zero = vec![Vector::<D>::zeros(); x.len()];
+        let mut pos = x.clone();
+        let mut vel = zero.clone();
+        for _ in 0..2000 {
+            body.place(&mut pos, &mut vel);
+            body.step(
+                Vector::<D>::zeros(),
+                &pos,
+                &zero,
+                &[0.0; 40],
+                &[],
+                0.0,
+                1e-3,
+            );
+        }
+        assert!((body.angular_momentum - l).norm() < 1e-12 * l.norm());
+        let orth = (body.rotation.transpose() * body.rotation - Matrix::<D>::identity()).norm();
+        assert!(orth < 1e-10, "rotation drifted from orthogonal: {orth}");
+        // The Cayley step is not exactly energy-conserving for a tumbling body; it must stay close.
+        let e = body.kinetic_energy();
+        assert!((e / e0 - 1.0).abs() < 1e-2, "energy {e0} -> {e}");
+        // The particles' angular momentum equals the body's.
+        body.place(&mut pos, &mut vel);
+        let lp: Matrix<D> = pos
+            .iter()
+            .zip(&vel)
+            .zip(&m)
+            .map(|((x, v), m)| {
+                let r = x - body.center;
+                (r * v.transpose() - v * r.transpose()) * *m
+            })
+            .sum();
+        assert!((lp - l).norm() < 1e-9 * l.norm(), "{lp} vs {l}");
+    }
+
+    #[test]
+    fn a_spinning_body_keeps_its_angular_momentum_2d() {
+        spin_conserves_angular_momentum_and_energy::<2>();
+    }
+
+    #[test]
+    fn a_spinning_body_keeps_its_angular_momentum_3d() {
+        spin_conserves_angular_momentum_and_energy::<3>();
+    }
+
+    #[test]
+    fn a_body_falls_freely_and_lands_on_the_floor() {
+        use crate::scene::TankShape;
+        let (x, m) = cloud::<2>();
+        let x: Vec<Vector<2>> = x
+            .iter()
+            .map(|p| p * 0.01 + Vector::<2>::new(0.5, 0.5))
+            .collect();
+        let mut body = RigidBody::<2>::new(0, &x, &m);
+        let y0 = body.center[1];
+        let g = Vector::<2>::new(0.0, -9.81);
+        let walls = [Boundary::Tank(TankShape {
+            min: vec![0.0, 0.0],
+            max: vec![1.0, 1.0],
+            open_top: true,
+        })];
+        let zero = vec![Vector::<2>::zeros(); x.len()];
+        let dt = 1e-3;
+        let mut pos = x.clone();
+        let mut vel = zero.clone();
+        for n in 1..=100 {
+            body.step(g * body.mass, &pos, &zero, &[0.0; 40], &walls, 0.005, dt);
+            body.place(&mut pos, &mut vel);
+            // Symplectic Euler: y_n = y_0 − g Δt² n (n + 1) / 2.
+            let expected = y0 - 9.81 * dt * dt * (n * (n + 1)) as Real / 2.0;
+            assert!((body.center[1] - expected).abs() < 1e-12);
+        }
+        for _ in 0..2000 {
+            body.step(g * body.mass, &pos, &zero, &[0.0; 40], &walls, 0.005, dt);
+            body.place(&mut pos, &mut vel);
+        }
+        let lowest = pos.iter().map(|p| p[1]).fold(Real::INFINITY, Real::min);
+        assert!((lowest - 0.005).abs() < 1e-9, "resting at {lowest}");
+        assert!(body.velocity[1].abs() < 1e-12);
+    }
+}

@@ -38,7 +38,8 @@
 //! body takes up water freely). Its continuum limit is `−∇p/ρ⁰` for the pore water and `−(1 − φ) V ∇p` on the
 //! skeleton (Archimedes), and the pair force is antisymmetric, so the skeleton's force (Eq. 17 with the `p_k` term)
 //! is the exact reaction. Measured in a submerged 2D block (φ = 0.8, r = 1 cm, tolerance 1e-6): pore pressure
-//! equal to the surrounding water's within 2 %, buoyancy 1.03 × `ρ⁰ g Σ (1 − φ) V`. Making `p_k` an unknown with a
+//! equal to the surrounding water's within 2 %, buoyancy 0.96 × `ρ⁰ g Σ (1 − φ) V` (1.03 × with the pore water
+//! sampled as a random subset of the lattice, see `scene::sampling`). Making `p_k` an unknown with a
 //! row of its own (like the walls) was tried and gave 1.25–1.9 × (the extra constraints over-determine the pore
 //! water).
 

@@ -204,38 +204,25 @@ pub fn sample_solids<const D: usize>(scene: &Scene) -> SolidSample<D> {
     out
 }
 
-/// The fluid that fills the pores of a saturated body: `round(φ N)` of the body's `N` lattice points, chosen by a
-/// low-discrepancy (Weyl) sequence over the lattice index so that they spread evenly. With fluid volume `V_f` equal
-/// to the solid volume, this is exactly `φ` times the body's volume of water, at rest density by Eq. 4.
+/// The fluid that fills the pores of a saturated body: a regular lattice of spacing `2r / φ^{1/D}` over the
+/// body's shape, so that its number density is `φ / V_f` (φ times the body's volume in water at rest density).
+///
+/// Why a coarser lattice and not a subset of the body's lattice: Eq. 4 sums the fluid's own kernel weight
+/// `V_f W(0)` (0.32 in 3D, 0.46 in 2D) at every fluid particle, and a random subset of fraction φ of the lattice
+/// puts that whole self term on top of `φ` of everything else: `ρ̃/ρ⁰ = 1 + (1 − φ) V_f W(0)`, 16 % too dense at
+/// φ = 0.5 in 3D, so the first pressure solve blasts the pore water out. On the regular lattice of the right
+/// density the sum is within +2.2 % of rest (3D, φ = 0.5; 2D: +9 %).
 fn pore_fluid<const D: usize>(body: &PorousBody, r: Real) -> Vec<Vector<D>> {
-    // Irrational steps (powers of the inverse of the plastic number's 3D generalisation), one per axis.
-    const STEP: [Real; 3] = [
-        0.819_172_513_396_164_4,
-        0.671_043_606_703_789_2,
-        0.549_700_477_901_970_4,
-    ];
-    let mut points: Vec<(Real, Vector<D>)> = Vec::new();
-    shape_lattice::<D>(&body.shape, r, |x, k| {
-        let u: Real = k
-            .iter()
-            .zip(STEP)
-            .map(|(&k, a)| k as Real * a)
-            .sum::<Real>()
-            + 0.5;
-        points.push((u - u.floor(), x));
+    let spacing = 2.0 * r / body.porosity.powf(1.0 / D as Real);
+    let (lo, hi) = body.shape.bounds(D);
+    let mut out = Vec::new();
+    // `lattice` starts half a spacing inside `lo`; its parameter is that half spacing.
+    lattice::<D>(&lo, &hi, 0.5 * spacing, |x| {
+        if body.shape.contains(&x) {
+            out.push(x);
+        }
     });
-    let keep = (body.porosity * points.len() as Real).round() as usize;
-    points.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut chosen: Vec<Vector<D>> = points.into_iter().take(keep).map(|(_, x)| x).collect();
-    // Back into lattice order, so that the sampling is independent of the sort's tie-breaking.
-    chosen.sort_by(|a, b| {
-        (0..D)
-            .rev()
-            .map(|d| a[d].total_cmp(&b[d]))
-            .find(|o| o.is_ne())
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
-    chosen
+    out
 }
 
 impl Shape {

@@ -479,6 +479,27 @@ impl<const D: usize> Simulation<D> {
         &self.bodies
     }
 
+    /// Things in the scene that will not behave as a user may expect, one sentence each (empty if none).
+    ///
+    /// A porous body with `φ ≤ V_f W(0)` (0.46 in 2D, 0.32 in 3D for the cubic spline at H = 4r) takes up no
+    /// water: the own kernel weight of a single water particle in its pores already fills them by Eq. 4.
+    pub fn warnings(&self) -> Vec<String> {
+        let limit = self.fluid.mass.first().copied().unwrap_or(0.0) / self.settings.rest_density
+            * self.kernel.w_zero();
+        self.bodies
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.porosity > 0.0 && b.porosity <= limit)
+            .map(|(k, b)| {
+                format!(
+                    "porous_bodies[{k}]: porosity {} is at or below V_f W(0) = {limit:.3} ({D}D): one water particle's own \
+                     kernel weight already fills such pores (Eq. 4), so this body will take up no water",
+                    b.porosity
+                )
+            })
+            .collect()
+    }
+
     /// True if the scene has porous solids (otherwise every porous term is skipped).
     pub fn has_solids(&self) -> bool {
         !self.solid.is_empty()

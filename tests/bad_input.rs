@@ -122,6 +122,14 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
     let (code, msg) = porous(&["check", path.to_str().unwrap()]);
     assert_eq!(code, 0, "{msg}");
     assert!(msg.contains("porous_bodies[0]: 10 particles"), "{msg}");
+    // φ = 0.3 in 2D is below the pore-entry limit V_f W(0) = 0.455: accepted, with a warning naming the body.
+    let path = scene_file("narrow_pores", &body("").replace("0.5", "0.3"));
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(
+        msg.contains("warning: porous_bodies[0]: porosity 0.3"),
+        "{msg}"
+    );
     let cases: Vec<(&str, String, &str)> = vec![
         (
             "porosity_one",

@@ -144,6 +144,9 @@ fn check(path: &std::path::Path) -> ExitCode {
             sim.memory_bytes() as f64 / (1024.0 * 1024.0)
         );
         println!("  time step:          {:?}", scene.time_step);
+        for w in sim.warnings() {
+            println!("  warning: {w}");
+        }
         Ok(())
     }
     let result = if scene.dim == 2 {
@@ -239,6 +242,9 @@ fn run_scene<const D: usize>(
         sim.boundary().len(),
         out.display()
     );
+    for w in sim.warnings() {
+        eprintln!("porous: warning: {w}");
+    }
     let outcome = run(
         &mut sim,
         end,

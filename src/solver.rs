@@ -873,6 +873,7 @@ impl<const D: usize> Simulation<D> {
     /// What the fluid does to each porous body after the pressure solve: absorbed volume, saturation, Eq. 17
     /// buoyancy and the drag and adhesion of the velocity solve.
     fn body_stats(&self) -> Vec<BodyStats> {
+        use rayon::prelude::*;
         let n = self.bodies.len();
         let body = &self.solid.body;
         let buoyancy = bodies::sum_per_body(&self.solid_pressure_force, body, n);
@@ -886,6 +887,7 @@ impl<const D: usize> Simulation<D> {
             .map(|(b, shape_body)| {
                 let rigid = self.rigid.iter().find(|(k, _)| *k == b).map(|(_, r)| r);
                 let absorbed = (0..self.fluid.len())
+                    .into_par_iter()
                     .filter(|&i| {
                         let x = self.fluid.position[i];
                         let x = rigid.map_or(x, |r| r.to_initial_frame(&x));

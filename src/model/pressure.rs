@@ -494,16 +494,18 @@ pub fn skeleton_forces<const D: usize>(
     solid_pressure: &[Real],
     out: &mut [Vector<D>],
 ) {
-    out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
     let rho0 = fluid.rest_density;
     let set = &fluid.solids;
-    let list = set.from_fluid;
-    for (i, pi) in pressure.iter().enumerate() {
-        let q = pi / (fluid.density[i] * fluid.density[i]);
-        for p in list.range(i) {
-            let k = list.index(p);
-            out[k] += list.grad_w(p)
-                * (fluid.mass[i] * rho0 * set.volume[k] * (q + solid_pressure[k] / (rho0 * rho0)));
+    // Per skeleton sample over its fluid neighbours (the transposed lists hold ∇W_ki = −∇W_ik).
+    let list = set.to_fluid;
+    out.par_iter_mut().enumerate().for_each(|(k, f)| {
+        let pk = solid_pressure[k] / (rho0 * rho0);
+        let mut sum = Vector::<D>::zeros();
+        for p in list.range(k) {
+            let i = list.index(p);
+            let q = pressure[i] / (fluid.density[i] * fluid.density[i]);
+            sum -= list.grad_w(p) * (fluid.mass[i] * (q + pk));
         }
-    }
+        *f = sum * (rho0 * set.volume[k]);
+    });
 }

@@ -1,4 +1,5 @@
-//! Benchmarks of the fluid step on a 3D block of about 30 000 fluid particles in a tank.
+//! Benchmarks of the fluid step on a 3D block of about 30 000 fluid particles in a tank, and of the porous step
+//! with the lower half of that block a saturated porous body (same space, 38 000 particles of both phases).
 //!
 //! Throughput is in particles (per step, or per solver iteration for the `*_10_iterations` benches: 10 × N
 //! particle-iterations). Run with `cargo bench --bench step`; `--threads`-like control comes from
@@ -26,6 +27,48 @@ fn block() -> Simulation<3> {
         sim.step().unwrap();
     }
     sim
+}
+
+/// The same block with its lower half a fixed saturated porous body (φ = 0.5, μ_por = 10 Pa·s, α₀ = 1000):
+/// 15 300 solid particles, 7 650 pore-water and 15 300 free-water particles.
+fn porous_block() -> Simulation<3> {
+    let scene = Scene::from_json(
+        r#"{
+        "dim": 3, "particle_radius": 0.01, "end_time": 10.0, "time_step": {"fixed": 0.001},
+        "fluid": {"rest_density": 1000.0, "viscosity": 0.01},
+        "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.6, 0.6, 0.68]}],
+        "porous_bodies": [{"shape": {"box": {"min": [0.0, 0.0, 0.0], "max": [0.6, 0.6, 0.34]}},
+            "porosity": 0.5, "solid_density": 1500.0, "drag": 10.0, "adhesion": 1000.0,
+            "adhesion_falloff": 0.5, "saturated": true}],
+        "boundaries": [{"tank": {"min": [0.0, 0.0, 0.0], "max": [1.2, 0.6, 1.0], "open_top": true}}]
+    }"#,
+    )
+    .unwrap();
+    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+fn porous_benches(c: &mut Criterion) {
+    let mut sim = porous_block();
+    let n = (sim.fluid().len() + sim.solid().len()) as u64;
+    let dt = 1e-3;
+    let mut g = c.benchmark_group(format!("porous_block_3d_{n}"));
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(n));
+    g.bench_function("neighbor_search", |b| {
+        b.iter(|| black_box(&mut sim).update_neighbors())
+    });
+    g.bench_function("density_and_saturation", |b| {
+        b.iter(|| black_box(&mut sim).update_densities())
+    });
+    g.bench_function("velocity_solve_with_coupling", |b| {
+        b.iter(|| black_box(sim.solve_velocities(dt)))
+    });
+    g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+    g.finish();
 }
 
 fn benches(c: &mut Criterion) {
@@ -65,5 +108,5 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(step, benches);
+criterion_group!(step, benches, porous_benches);
 criterion_main!(step);

@@ -7,8 +7,9 @@
 //! Module map:
 //! - [`math`], [`kernel`], [`neighbors`], [`particles`]: the SPH core, generic over the dimension `D`;
 //! - [`scene`]: the JSON scene format, validation and sampling;
-//! - [`model`]: the physics (densities, IISPH pressure, implicit viscosity, the implicit operator of Eq. 23);
-//! - [`solver`]: the time step; [`run`]: the loop that feeds observers;
+//! - [`model`]: the physics (densities and saturation, porosity-aware IISPH pressure, implicit viscosity, drag and
+//!   capillary adhesion, the implicit operator of Eq. 23);
+//! - [`bodies`]: rigid porous bodies; [`solver`]: the time step; [`run`]: the loop that feeds observers;
 //! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies.
 //!
 //! ```

@@ -1,16 +1,21 @@
-//! The time step of MODEL.md Sec. 3.5 for the fluid phase with static boundaries.
+//! The time step of MODEL.md Sec. 3.5: fluid, porous solids (fixed or rigid) and static walls.
 //!
-//! 1. neighbour search (fluid–fluid, fluid–wall, and wall–fluid as its transpose) and kernel caches;
-//! 2. densities (Eq. 1);
+//! 1. neighbour search (fluid–fluid, fluid–wall, fluid–solid, and wall–fluid and solid–fluid as their transposes)
+//!    and kernel caches; the solid grid is rebuilt only when a rigid body moves;
+//! 2. densities: Eq. 1 (fluid phase), Eq. 4 (fluid in and around pores), saturation Eq. 12;
 //! 3. gravity;
-//! 4. the implicit velocity system (Eq. 23) with the terms the scene needs (viscosity, Eq. 18);
-//! 5. the IISPH pressure solve (Eq. 5) on the predicted velocities, walls included as pressure unknowns, and the
-//!    pressure accelerations;
-//! 6. symplectic Euler: `v ← v + Δt a_p`, `x ← x + Δt v`.
+//! 4. the implicit velocity system (Eq. 23) with the terms the scene needs: viscosity (Eq. 18), drag (Eq. 16),
+//!    capillary adhesion (Eq. 11–15); with coupling terms it starts from the last pressure force (see
+//!    [`Simulation::solve_velocities`]);
+//! 5. the IISPH pressure solve (Eq. 5–7) on the predicted velocities, walls as pressure unknowns and saturated
+//!    skeleton samples with a pore pressure, and the pressure accelerations; the skeleton's reaction (Eq. 17);
+//! 6. symplectic Euler for the fluid, then the rigid bodies under gravity and the fluid's forces
+//!    ([`crate::bodies`]).
 //!
-//! A term the scene does not need is not evaluated (zero viscosity: no velocity solve), and the per-step
-//! [`StepStats`] report the time of each part, so the saving is visible. The solver knows nothing of outputs:
-//! observers read [`Simulation`]'s state through its accessors and the returned statistics.
+//! A term the scene does not need is not evaluated (no solids: no porous list or term; zero viscosity, drag and
+//! adhesion: no velocity solve), and the per-step [`StepStats`] report the time of each part (`porous_ms` for the
+//! porous parts), so the saving is visible. The solver knows nothing of outputs: observers read [`Simulation`]'s
+//! state through its accessors and the returned statistics.
 
 use crate::bodies::{self, RigidBody};
 use crate::kernel::CubicSpline;
@@ -342,7 +347,7 @@ impl<const D: usize> Simulation<D> {
         }
         let h = kernel.support();
         let solid_grid = Grid::build(&solid.position, h);
-        // Fixed bodies: the solid–solid lists are needed once, for Σ_l V_l W_kl.
+        // Σ_l V_l W_kl is fixed for fixed and rigid bodies (a rigid body does not deform): one solid–solid search.
         let mut solid_solid =
             NeighborList::build(&solid.position, &solid.position, &solid_grid, h, true);
         solid_solid.cache_kernel(&solid.position, &solid.position, &kernel);

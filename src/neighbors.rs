@@ -313,6 +313,12 @@ impl<const D: usize> NeighborList<D> {
     /// with the cached kernel values carried over (`W` is symmetric, `∇W` changes sign). Equal to a spatial query
     /// of the data points among the query points, at the cost of a counting sort of the pairs.
     pub fn transpose(&self, data_len: usize) -> Self {
+        self.transpose_with_origin(data_len).0
+    }
+
+    /// [`transpose`](Self::transpose), also returning for every pair slot of the transpose the slot of the same
+    /// pair in `self` (to read per-pair data stored in this list's order from the transposed side).
+    pub fn transpose_with_origin(&self, data_len: usize) -> (Self, Vec<u32>) {
         let mut offsets = vec![0u32; data_len + 1];
         for &j in &self.indices {
             offsets[j as usize + 1] += 1;
@@ -323,6 +329,7 @@ impl<const D: usize> NeighborList<D> {
         let mut fill = offsets.clone();
         let n = self.indices.len();
         let mut indices = vec![0u32; n];
+        let mut origin = vec![0u32; n];
         let cached = self.w.len() == n;
         let mut w = if cached { vec![0.0; n] } else { Vec::new() };
         let mut grad_w = if cached {
@@ -336,18 +343,22 @@ impl<const D: usize> NeighborList<D> {
                 let slot = fill[j] as usize;
                 fill[j] += 1;
                 indices[slot] = i as u32;
+                origin[slot] = p as u32;
                 if cached {
                     w[slot] = self.w[p];
                     grad_w[slot] = -self.grad_w[p];
                 }
             }
         }
-        Self {
-            offsets,
-            indices,
-            w,
-            grad_w,
-        }
+        (
+            Self {
+                offsets,
+                indices,
+                w,
+                grad_w,
+            },
+            origin,
+        )
     }
 
     /// Lists for `queries` query points without any neighbour (a phase pair that a scene does not have).

@@ -186,6 +186,8 @@ pub struct Simulation<const D: usize> {
     solid_grid: Grid<D>,
     fluid_solid: NeighborList<D>,
     solid_fluid: NeighborList<D>,
+    /// For each slot of `solid_fluid`, the slot of the same pair in `fluid_solid`.
+    solid_fluid_origin: Vec<u32>,
     /// `Σ_l V_l W_kl` per solid particle (fixed bodies: computed once).
     solid_volume_sum: Vec<Real>,
     /// `μ_por` per solid particle.
@@ -439,6 +441,7 @@ impl<const D: usize> Simulation<D> {
             solid_grid,
             fluid_solid: NeighborList::default(),
             solid_fluid: NeighborList::default(),
+            solid_fluid_origin: Vec::new(),
             solid_volume_sum,
             solid_drag,
             skeleton_volume,
@@ -606,7 +609,9 @@ impl<const D: usize> Simulation<D> {
             let s = &self.solid.position;
             self.fluid_solid = NeighborList::build(x, s, &self.solid_grid, h, false);
             self.fluid_solid.cache_kernel(x, s, &self.kernel);
-            self.solid_fluid = self.fluid_solid.transpose(self.solid.len());
+            let (list, origin) = self.fluid_solid.transpose_with_origin(self.solid.len());
+            self.solid_fluid = list;
+            self.solid_fluid_origin = origin;
             self.porous_ms += ms_since(t);
         } else if self.fluid_solid.len() != self.fluid.len() {
             self.fluid_solid = NeighborList::empty(self.fluid.len());
@@ -817,7 +822,12 @@ impl<const D: usize> Simulation<D> {
         self.solid_drag_force.resize(ns, Vector::<D>::zeros());
         self.solid_adhesion_force.resize(ns, Vector::<D>::zeros());
         match &drag {
-            Some(d) => d.reactions(used, &mut self.solid_drag_force),
+            Some(d) => d.reactions(
+                &self.solid_fluid,
+                &self.solid_fluid_origin,
+                used,
+                &mut self.solid_drag_force,
+            ),
             None => self.solid_drag_force.fill(Vector::<D>::zeros()),
         }
         self.solid_damping.clear();
@@ -831,7 +841,13 @@ impl<const D: usize> Simulation<D> {
             }
         }
         match &capillary {
-            Some(c) => c.reactions(used, !explicit, &mut self.solid_adhesion_force),
+            Some(c) => c.reactions(
+                &self.solid_fluid,
+                &self.solid_fluid_origin,
+                used,
+                !explicit,
+                &mut self.solid_adhesion_force,
+            ),
             None => self.solid_adhesion_force.fill(Vector::<D>::zeros()),
         }
         drop(terms);

@@ -190,7 +190,7 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     let mut fs = NeighborList::build(&xf, &xs, &grid_s, h, false);
     fs.cache_kernel(&xf, &xs, &kernel);
     assert!(fs.pair_count() > 1000, "the random sets must interact");
-    let sf = fs.transpose(ns);
+    let (sf, origin) = fs.transpose_with_origin(ns);
     let magnitude = |v: &[Vector<D>]| v.iter().map(|x| x.norm()).sum::<Real>();
 
     // Drag (Eq. 16): the fluid's forces and the bodies' reactions sum to zero.
@@ -211,7 +211,7 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     let mut f = vec![Vector::<D>::zeros(); nf];
     drag.forces(&vf, &mut f);
     let mut reaction = vec![Vector::<D>::zeros(); ns];
-    drag.reactions(&vf, &mut reaction);
+    drag.reactions(&sf, &origin, &vf, &mut reaction);
     let reaction = sum_per_body(&reaction, &body, 3);
     let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
     assert!(
@@ -248,7 +248,7 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     cap.add_product(&vf, &mut f);
     cap.add_rhs(&mut f);
     let mut reaction = vec![Vector::<D>::zeros(); ns];
-    cap.reactions(&vf, true, &mut reaction);
+    cap.reactions(&sf, &origin, &vf, true, &mut reaction);
     let reaction = sum_per_body(&reaction, &body, 3);
     let total: Vector<D> = f.iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
     assert!(

@@ -102,17 +102,27 @@ impl<'a, const D: usize> Capillary<'a, D> {
     }
 
     /// The force on each solid particle (Eq. 14), `−Σ_i f_{i←k}` with `f_{i←k} = −c_ik (x_ik + Δt' v_ik)` for fluid
-    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one), written into `out`.
-    pub fn reactions(&self, v: &[Vector<D>], implicit: bool, out: &mut [Vector<D>]) {
+    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one), written into `out`; `to_fluid`
+    /// and `origin` as for `Drag::reactions`.
+    pub fn reactions(
+        &self,
+        to_fluid: &NeighborList<D>,
+        origin: &[u32],
+        v: &[Vector<D>],
+        implicit: bool,
+        out: &mut [Vector<D>],
+    ) {
         let h = if implicit { self.dt } else { 0.0 };
-        out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
-        for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
-            for p in self.neighbors.range(i) {
-                let k = self.neighbors.index(p);
-                let x = xi - self.solid_position[k] + (vi - self.solid_velocity[k]) * h;
-                out[k] += x * self.stiffness[p];
+        out.par_iter_mut().enumerate().for_each(|(k, f)| {
+            let mut sum = Vector::<D>::zeros();
+            for p in to_fluid.range(k) {
+                let i = to_fluid.index(p);
+                let x = self.fluid_position[i] - self.solid_position[k]
+                    + (v[i] - self.solid_velocity[k]) * h;
+                sum += x * self.stiffness[origin[p] as usize];
             }
-        }
+            *f = sum;
+        });
     }
 }
 

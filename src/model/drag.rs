@@ -118,16 +118,24 @@ impl<'a, const D: usize> Drag<'a, D> {
     }
 
     /// The drag force the fluid exerts on each solid particle (Eq. 16's reaction, `−Σ_i f_{i←k}`) for fluid
-    /// velocities `v`, written into `out` (one entry per solid particle).
-    pub fn reactions(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
-        out.iter_mut().for_each(|f| *f = Vector::<D>::zeros());
-        for (i, (xi, vi)) in self.fluid_position.iter().zip(v).enumerate() {
-            for p in self.neighbors.range(i) {
-                let k = self.neighbors.index(p);
-                let x = xi - self.solid_position[k];
-                out[k] -= self.pair[p] * (vi - self.solid_velocity[k]).dot(&x);
+    /// velocities `v`, written into `out` (one entry per solid particle). `to_fluid` is the transpose of the
+    /// fluid–solid lists and `origin` maps its slots to theirs ([`NeighborList::transpose_with_origin`]).
+    pub fn reactions(
+        &self,
+        to_fluid: &NeighborList<D>,
+        origin: &[u32],
+        v: &[Vector<D>],
+        out: &mut [Vector<D>],
+    ) {
+        out.par_iter_mut().enumerate().for_each(|(k, f)| {
+            let mut sum = Vector::<D>::zeros();
+            for p in to_fluid.range(k) {
+                let i = to_fluid.index(p);
+                let x = self.fluid_position[i] - self.solid_position[k];
+                sum -= self.pair[origin[p] as usize] * (v[i] - self.solid_velocity[k]).dot(&x);
             }
-        }
+            *f = sum;
+        });
     }
 }
 

@@ -10,6 +10,16 @@ use porous_sph::scene::Scene;
 use porous_sph::solver::Simulation;
 use std::hint::black_box;
 
+/// The simulation of `scene` after a few steps, so that the state (pressures, warm starts) is that of a running
+/// simulation.
+fn warmed_up(scene: &Scene) -> Simulation<3> {
+    let mut sim = Simulation::<3>::from_scene(scene).unwrap();
+    for _ in 0..5 {
+        sim.step().unwrap();
+    }
+    sim
+}
+
 /// A 0.6 × 0.6 × 0.68 m block (r = 1 cm: 30 × 30 × 34 = 30 600 particles) in a tank twice as long.
 fn block() -> Simulation<3> {
     let scene = Scene::from_json(
@@ -21,12 +31,7 @@ fn block() -> Simulation<3> {
     }"#,
     )
     .unwrap();
-    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
-    // A few steps so that the state (pressures, warm starts) is that of a running simulation.
-    for _ in 0..5 {
-        sim.step().unwrap();
-    }
-    sim
+    warmed_up(&scene)
 }
 
 /// The same block with its lower half a fixed saturated porous body (φ = 0.5, μ_por = 10 Pa·s, α₀ = 1000):
@@ -44,11 +49,7 @@ fn porous_block() -> Simulation<3> {
     }"#,
     )
     .unwrap();
-    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
-    for _ in 0..5 {
-        sim.step().unwrap();
-    }
-    sim
+    warmed_up(&scene)
 }
 
 fn porous_benches(c: &mut Criterion) {

@@ -686,9 +686,10 @@ impl<const D: usize> Simulation<D> {
         // (Measured there: kinetic energy 4e-2 → 5e-4 J/m.) Fluid-only scenes skip it: a uniform kick is in the
         // null space of the viscosity operator, and the quick hydrostatic column measured a per-particle pressure
         // RMS of 4.8 % of ρgL without it and 6.1 % with it (layer means 2.1 % and 1.6 %).
-        self.pressure_guess.clear();
+        let mut guess = std::mem::take(&mut self.pressure_guess);
+        guess.clear();
         if need_drag || need_capillary {
-            let mut guess = vec![Vector::<D>::zeros(); self.fluid.len()];
+            guess.resize(self.fluid.len(), Vector::<D>::zeros());
             pressure::pressure_accelerations(
                 &self.pressure_view(&self.fluid.velocity),
                 &self.fluid.pressure,
@@ -699,8 +700,8 @@ impl<const D: usize> Simulation<D> {
             for (v, a) in self.v_star.iter_mut().zip(&guess) {
                 *v += a * dt;
             }
-            self.pressure_guess = guess;
         }
+        self.pressure_guess = guess;
         let phase_density = if self.has_solids() {
             &self.phase_density
         } else {

@@ -97,15 +97,16 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 // Known failure, tracked in issue 2. The square sampling lattice rearranges under its own weight (kinetic energy
 // grows from ~1e-4 to ~0.1 J/m in 0.25 s, then stays), and each pressure solve leaves velocity noise of about
 // tolerance · L / Δt. With μ = 1 Pa·s and tolerance 1e-6 the peak speed falls to 3.4e-4 √(gL) after 8 s
-// (water_column_study); with these default settings and 1 s it stays near 0.1 m/s. Kept as the acceptance test of the fix.
+// (water_column_study); with these default settings it stays at 0.17 m/s (2D, 1 s) and 0.10 m/s (3D, 0.5 s) against a
+// limit of 1e-3 √(gL) ≈ 1.7e-3 m/s (run with `--ignored`, 2026-12-13). Kept as the acceptance test of the fix.
 #[test]
-#[ignore = "known failure (issue 2): resting water keeps ~0.1 m/s noise at default settings"]
+#[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]
 fn a_box_of_water_at_rest_stays_at_rest_2d() {
     stays_at_rest::<2>(0.01, 0.3, 1.0);
 }
 
 #[test]
-#[ignore = "known failure (issue 2): resting water keeps ~0.1 m/s noise at default settings"]
+#[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]
 fn a_box_of_water_at_rest_stays_at_rest_3d() {
     stays_at_rest::<3>(0.02, 0.24, 0.5);
 }

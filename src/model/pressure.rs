@@ -140,6 +140,36 @@ pub struct FluidView<'a, const D: usize> {
 }
 
 impl<const D: usize> FluidView<'_, D> {
+    /// `Σ_b ρ⁰ V_b ∇W_ib` over the walls and skeletons around fluid particle `i` (the part of `g_i` whose samples
+    /// do not accelerate in the solve).
+    fn static_gradient(&self, i: usize) -> Vector<D> {
+        let mut gb = Vector::<D>::zeros();
+        for set in [&self.walls, &self.solids] {
+            let list = set.from_fluid;
+            for k in list.range(i) {
+                gb += list.grad_w(k) * (self.rest_density * set.volume[list.index(k)]);
+            }
+        }
+        gb
+    }
+
+    /// [`accelerations`](Self::accelerations) for fluid pressures `p`, filling the scratch buffer `p_over_rho2`.
+    fn accelerations_of(
+        &self,
+        p: &[Real],
+        wall_p: &[Real],
+        solid_p: &[Real],
+        boundary_grad: &[Vector<D>],
+        p_over_rho2: &mut [Real],
+        out: &mut [Vector<D>],
+    ) {
+        p_over_rho2
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, q)| *q = p[i] / (self.density[i] * self.density[i]));
+        self.accelerations(p_over_rho2, wall_p, solid_p, boundary_grad, out);
+    }
+
     /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and sample pressures `wall_p`,
     /// `solid_p`, with `boundary_grad_i = Σ_b ρ⁰ V_b ∇W_ib` over both sample sets precomputed for the step.
     fn accelerations(
@@ -183,25 +213,12 @@ pub fn pressure_accelerations<const D: usize>(
     solid_p: &[Real],
     out: &mut [Vector<D>],
 ) {
-    let rho0 = fluid.rest_density;
-    let p_over_rho2: Vec<Real> = (0..p.len())
-        .into_par_iter()
-        .map(|i| p[i] / (fluid.density[i] * fluid.density[i]))
-        .collect();
     let boundary_grad: Vec<Vector<D>> = (0..p.len())
         .into_par_iter()
-        .map(|i| {
-            let mut gb = Vector::<D>::zeros();
-            for set in [&fluid.walls, &fluid.solids] {
-                let list = set.from_fluid;
-                for k in list.range(i) {
-                    gb += list.grad_w(k) * (rho0 * set.volume[list.index(k)]);
-                }
-            }
-            gb
-        })
+        .map(|i| fluid.static_gradient(i))
         .collect();
-    fluid.accelerations(&p_over_rho2, wall_p, solid_p, &boundary_grad, out);
+    let mut p_over_rho2 = vec![0.0; p.len()];
+    fluid.accelerations_of(p, wall_p, solid_p, &boundary_grad, &mut p_over_rho2, out);
 }
 
 /// Sources, diagonal bounds and eligibility of the rows of one sample set (see [`solve`]).
@@ -366,14 +383,16 @@ pub fn solve<const D: usize>(
                 g += gw * fluid.mass[j];
                 g2 += fluid.mass[j] * gw.norm_squared();
             }
-            let mut gb = Vector::<D>::zeros();
+            let gb = fluid.static_gradient(i);
+            div += v[i].dot(&gb);
+            // Moving samples (rigid skeletons) take their own velocity out of the relative velocity.
             for set in [&fluid.walls, &fluid.solids] {
-                let list = set.from_fluid;
-                for k in list.range(i) {
-                    let b = list.index(k);
-                    let gs = list.grad_w(k) * (rho0 * set.volume[b]);
-                    div += (v[i] - set.velocity(b)).dot(&gs);
-                    gb += gs;
+                if set.velocity.is_some() {
+                    let list = set.from_fluid;
+                    for k in list.range(i) {
+                        let b = list.index(k);
+                        div -= set.velocity(b).dot(list.grad_w(k)) * (rho0 * set.volume[b]);
+                    }
                 }
             }
             *bg = gb;
@@ -407,17 +426,13 @@ pub fn solve<const D: usize>(
 
     let mut stats = PressureStats::default();
     let min_diag = min_diagonal(dt, rho0);
-    let density = fluid.density;
     loop {
-        work.p_over_rho2
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-        fluid.accelerations(
-            &work.p_over_rho2,
+        fluid.accelerations_of(
+            p,
             wall_p,
             solid_p,
             &work.boundary_grad,
+            &mut work.p_over_rho2,
             &mut work.accel,
         );
         let accel = &work.accel;
@@ -471,15 +486,12 @@ pub fn solve<const D: usize>(
     }
     stats.density_error_max = max_deterministic(n, |i| work.error[i].max(0.0));
     interpolate_pore_pressure(fluid, p, solid_p);
-    work.p_over_rho2
-        .par_iter_mut()
-        .enumerate()
-        .for_each(|(i, q)| *q = p[i] / (density[i] * density[i]));
-    fluid.accelerations(
-        &work.p_over_rho2,
+    fluid.accelerations_of(
+        p,
         wall_p,
         solid_p,
         &work.boundary_grad,
+        &mut work.p_over_rho2,
         accel_out,
     );
     stats

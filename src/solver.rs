@@ -22,7 +22,7 @@ use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
-use crate::model::{capillary, density, drag, implicit, pressure, viscosity};
+use crate::model::{capillary, coupling, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
@@ -209,10 +209,9 @@ pub struct Simulation<const D: usize> {
     rigid: Vec<(usize, RigidBody<D>)>,
     /// The scene's walls (for rigid-body contact).
     walls: Vec<Boundary>,
-    /// `α₀`, `β_cap` and the rest bulk density `(1 − φ) ρ_s⁰` per solid particle.
+    /// `α₀` and `β_cap` per solid particle.
     solid_adhesion: Vec<Real>,
     solid_falloff: Vec<Real>,
-    solid_bulk_density: Vec<Real>,
     /// Milliseconds spent on porous parts in the current step.
     porous_ms: Real,
     /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
@@ -427,12 +426,6 @@ impl<const D: usize> Simulation<D> {
                 .body
                 .iter()
                 .map(|&b| bodies[b as usize].adhesion_falloff)
-                .collect(),
-            solid_bulk_density: solid
-                .mass
-                .iter()
-                .zip(&solid.volume)
-                .map(|(m, v)| m / v)
                 .collect(),
             porous_ms: 0.0,
             pressure_guess: Vec::new(),
@@ -708,37 +701,32 @@ impl<const D: usize> Simulation<D> {
             &self.fluid.density
         };
         let t = Instant::now();
+        let state = coupling::CouplingState {
+            fluid_position: &self.fluid.position,
+            fluid_mass: &self.fluid.mass,
+            fluid_phase_density: phase_density,
+            fluid_density: &self.fluid.density,
+            solid_position: &self.solid.position,
+            solid_velocity: &self.solid.velocity,
+            solid_mass: &self.solid.mass,
+            solid_volume: &self.solid.volume,
+            solid_density: &self.solid.density,
+            saturation: &self.solid.saturation,
+        };
         let drag = need_drag.then(|| {
             drag::Drag::new(
                 self.kernel.support(),
                 &self.fluid_solid,
-                &drag::DragInputs {
-                    fluid_position: &self.fluid.position,
-                    fluid_mass: &self.fluid.mass,
-                    fluid_phase_density: phase_density,
-                    solid_position: &self.solid.position,
-                    solid_velocity: &self.solid.velocity,
-                    solid_mass: &self.solid.mass,
-                    solid_density: &self.solid.density,
-                    drag_viscosity: &self.solid_drag,
-                },
+                &state,
+                &self.solid_drag,
             )
         });
         let capillary = need_capillary.then(|| {
             capillary::Capillary::new(
                 &self.fluid_solid,
-                &capillary::CapillaryInputs {
-                    fluid_position: &self.fluid.position,
-                    fluid_mass: &self.fluid.mass,
-                    fluid_density: &self.fluid.density,
-                    solid_position: &self.solid.position,
-                    solid_velocity: &self.solid.velocity,
-                    solid_mass: &self.solid.mass,
-                    solid_bulk_density: &self.solid_bulk_density,
-                    saturation: &self.solid.saturation,
-                    adhesion: &self.solid_adhesion,
-                    falloff: &self.solid_falloff,
-                },
+                &state,
+                &self.solid_adhesion,
+                &self.solid_falloff,
                 dt,
             )
         });

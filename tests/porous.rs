@@ -160,7 +160,8 @@ impl Lcg {
 fn coupling_forces_cancel_between_fluid_and_solid() {
     use porous_sph::bodies::sum_per_body;
     use porous_sph::kernel::CubicSpline;
-    use porous_sph::model::drag::{Drag, DragInputs};
+    use porous_sph::model::coupling::CouplingState;
+    use porous_sph::model::drag::Drag;
     use porous_sph::model::pressure::{
         pressure_accelerations, skeleton_forces, FluidView, StaticSamples,
     };
@@ -194,20 +195,22 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     let magnitude = |v: &[Vector<D>]| v.iter().map(|x| x.norm()).sum::<Real>();
 
     // Drag (Eq. 16): the fluid's forces and the bodies' reactions sum to zero.
-    let drag = Drag::new(
-        h,
-        &fs,
-        &DragInputs {
-            fluid_position: &xf,
-            fluid_mass: &mf,
-            fluid_phase_density: &rho_f,
-            solid_position: &xs,
-            solid_velocity: &vs,
-            solid_mass: &ms,
-            solid_density: &rho_s,
-            drag_viscosity: &mu,
-        },
-    );
+    let saturation: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
+    // Volumes such that the solids' bulk densities m/V are the random `rho_s`.
+    let vol: Vec<Real> = ms.iter().zip(&rho_s).map(|(m, r)| m / r).collect();
+    let state = CouplingState {
+        fluid_position: &xf,
+        fluid_mass: &mf,
+        fluid_phase_density: &rho_f,
+        fluid_density: &rho_f,
+        solid_position: &xs,
+        solid_velocity: &vs,
+        solid_mass: &ms,
+        solid_volume: &vol,
+        solid_density: &rho_s,
+        saturation: &saturation,
+    };
+    let drag = Drag::new(h, &fs, &state, &mu);
     let mut f = vec![Vector::<D>::zeros(); nf];
     drag.forces(&vf, &mut f);
     let mut reaction = vec![Vector::<D>::zeros(); ns];
@@ -221,28 +224,12 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
     );
 
     // Capillary adhesion (Eq. 11, 14, 15): implicit forces at v and the bodies' reactions sum to zero.
-    use porous_sph::model::capillary::{Capillary, CapillaryInputs};
+    use porous_sph::model::capillary::Capillary;
     use porous_sph::model::implicit::VelocityTerm;
-    let saturation: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
     let alpha: Vec<Real> = (0..ns).map(|_| 100.0 * rng.next()).collect();
     let beta: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
     let dt = 1e-3;
-    let cap = Capillary::new(
-        &fs,
-        &CapillaryInputs {
-            fluid_position: &xf,
-            fluid_mass: &mf,
-            fluid_density: &rho_f,
-            solid_position: &xs,
-            solid_velocity: &vs,
-            solid_mass: &ms,
-            solid_bulk_density: &rho_s,
-            saturation: &saturation,
-            adhesion: &alpha,
-            falloff: &beta,
-        },
-        dt,
-    );
+    let cap = Capillary::new(&fs, &state, &alpha, &beta, dt);
     // The implicit force at v: F v + b.
     let mut f = vec![Vector::<D>::zeros(); nf];
     cap.add_product(&vf, &mut f);

@@ -13,34 +13,11 @@
 //! antisymmetric, so momentum is conserved. Solids are fixed for now: their velocities are known and go to the
 //! right-hand side.
 
+use super::coupling::CouplingState;
 use super::implicit::VelocityTerm;
 use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
 use rayon::prelude::*;
-
-/// Per-particle inputs of the adhesion term.
-pub struct CapillaryInputs<'a, const D: usize> {
-    /// Fluid positions.
-    pub fluid_position: &'a [Vector<D>],
-    /// Fluid masses.
-    pub fluid_mass: &'a [Real],
-    /// Fluid densities of Eq. 4.
-    pub fluid_density: &'a [Real],
-    /// Solid positions.
-    pub solid_position: &'a [Vector<D>],
-    /// Solid velocities (known).
-    pub solid_velocity: &'a [Vector<D>],
-    /// Solid masses.
-    pub solid_mass: &'a [Real],
-    /// Rest bulk densities `(1 − φ_k) ρ_s⁰` of the solids.
-    pub solid_bulk_density: &'a [Real],
-    /// Saturations `S_k` of Eq. 12.
-    pub saturation: &'a [Real],
-    /// `α₀` of each solid particle's body.
-    pub adhesion: &'a [Real],
-    /// `β_cap` of each solid particle's body.
-    pub falloff: &'a [Real],
-}
 
 /// The adhesion term of one step.
 pub struct Capillary<'a, const D: usize> {
@@ -54,18 +31,25 @@ pub struct Capillary<'a, const D: usize> {
 }
 
 impl<'a, const D: usize> Capillary<'a, D> {
-    /// Builds the term for a step of length `dt` from the fluid–solid lists (kernel cache filled).
-    pub fn new(neighbors: &'a NeighborList<D>, inputs: &CapillaryInputs<'a, D>, dt: Real) -> Self {
+    /// Builds the term for a step of length `dt` from the fluid–solid lists (kernel cache filled), with `α₀`
+    /// (`adhesion`) and `β_cap` (`falloff`) of each solid particle's body.
+    pub fn new(
+        neighbors: &'a NeighborList<D>,
+        inputs: &CouplingState<'a, D>,
+        adhesion: &[Real],
+        falloff: &[Real],
+        dt: Real,
+    ) -> Self {
         let n = inputs.fluid_position.len();
         let stiffness: Vec<Real> = (0..n)
             .into_par_iter()
             .flat_map_iter(|i| {
                 neighbors.range(i).map(move |p| {
                     let k = neighbors.index(p);
-                    let alpha =
-                        inputs.adhesion[k] * (1.0 - inputs.falloff[k] * inputs.saturation[k]);
+                    let alpha = adhesion[k] * (1.0 - falloff[k] * inputs.saturation[k]);
                     let m = 0.5 * (inputs.fluid_mass[i] + inputs.solid_mass[k]);
-                    let rho = 0.5 * (inputs.fluid_density[i] + inputs.solid_bulk_density[k]);
+                    let bulk = inputs.solid_mass[k] / inputs.solid_volume[k];
+                    let rho = 0.5 * (inputs.fluid_density[i] + bulk);
                     alpha * m / rho * neighbors.w(p)
                 })
             })

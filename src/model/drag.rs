@@ -14,6 +14,7 @@
 //! The solids of a scene are fixed for now: their velocities are known (zero or prescribed), so they enter the
 //! right-hand side and only the fluid velocities are unknowns.
 
+use super::coupling::CouplingState;
 use super::implicit::VelocityTerm;
 use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -37,29 +38,15 @@ pub struct Drag<'a, const D: usize> {
     pair: Vec<Vector<D>>,
 }
 
-/// Per-particle inputs of the drag term.
-pub struct DragInputs<'a, const D: usize> {
-    /// Fluid positions.
-    pub fluid_position: &'a [Vector<D>],
-    /// Fluid masses.
-    pub fluid_mass: &'a [Real],
-    /// Fluid-phase densities of Eq. 1.
-    pub fluid_phase_density: &'a [Real],
-    /// Solid positions.
-    pub solid_position: &'a [Vector<D>],
-    /// Solid velocities (known: the solids are not unknowns of the system).
-    pub solid_velocity: &'a [Vector<D>],
-    /// Solid masses.
-    pub solid_mass: &'a [Real],
-    /// Solid densities of Eq. 3.
-    pub solid_density: &'a [Real],
-    /// `μ_por` of each solid particle's body, in Pa·s.
-    pub drag_viscosity: &'a [Real],
-}
-
 impl<'a, const D: usize> Drag<'a, D> {
-    /// Builds the term; `support` is the kernel support `H`.
-    pub fn new(support: Real, neighbors: &'a NeighborList<D>, inputs: &DragInputs<'a, D>) -> Self {
+    /// Builds the term; `support` is the kernel support `H`, `drag_viscosity` the `μ_por` (Pa·s) of each solid
+    /// particle's body.
+    pub fn new(
+        support: Real,
+        neighbors: &'a NeighborList<D>,
+        inputs: &CouplingState<'a, D>,
+        drag_viscosity: &[Real],
+    ) -> Self {
         let factor = 2.0 * (D as Real + 2.0);
         let eps = 0.01 * support * support;
         let n = inputs.fluid_position.len();
@@ -69,12 +56,10 @@ impl<'a, const D: usize> Drag<'a, D> {
                 neighbors.range(i).map(move |p| {
                     let k = neighbors.index(p);
                     let x = inputs.fluid_position[i] - inputs.solid_position[k];
-                    let w = factor
-                        * inputs.drag_viscosity[k]
-                        * inputs.fluid_mass[i]
-                        * inputs.solid_mass[k]
-                        / (inputs.fluid_phase_density[i] * inputs.solid_density[k])
-                        / (x.norm_squared() + eps);
+                    let w =
+                        factor * drag_viscosity[k] * inputs.fluid_mass[i] * inputs.solid_mass[k]
+                            / (inputs.fluid_phase_density[i] * inputs.solid_density[k])
+                            / (x.norm_squared() + eps);
                     neighbors.grad_w(p) * w
                 })
             })

@@ -8,6 +8,7 @@
 //! The porous terms (Eq. 3–4, 6–8, 11–17) and elasticity (Eq. 19–22) join these modules in later issues.
 
 pub mod capillary;
+pub mod coupling;
 pub mod density;
 pub mod drag;
 pub mod implicit;

@@ -9,8 +9,10 @@
 //! - [`scene`]: the JSON scene format, validation and sampling;
 //! - [`model`]: the physics (densities and saturation, porosity-aware IISPH pressure, implicit viscosity, drag and
 //!   capillary adhesion, the implicit operator of Eq. 23);
-//! - [`bodies`]: rigid porous bodies; [`solver`]: the time step; [`run`]: the loop that feeds observers;
-//! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies.
+//! - [`bodies`]: rigid porous bodies; [`sources`]: inflows and drains; [`solver`]: the time step; [`run`]: the loop
+//!   that feeds observers;
+//! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies;
+//!   [`analytic`]: the closed-form predictions they compare with.
 //!
 //! ```
 //! use porous_sph::{scene::Scene, solver::Simulation};
@@ -24,6 +26,7 @@
 //! assert!(stats.pressure.converged);
 //! ```
 
+pub mod analytic;
 pub mod bodies;
 pub mod kernel;
 pub mod math;
@@ -34,4 +37,5 @@ pub mod particles;
 pub mod run;
 pub mod scene;
 pub mod solver;
+pub mod sources;
 pub mod study;

@@ -80,6 +80,11 @@ impl<const D: usize> FluidParticles<D> {
     /// Reorders every array so that new index `k` holds the particle that was at `order[k]`.
     pub fn permute(&mut self, order: &[u32]) {
         assert_eq!(order.len(), self.len());
+        self.select(order);
+    }
+
+    /// Replaces every array by its entries at `order` (a permutation or a subset of the indices).
+    fn select(&mut self, order: &[u32]) {
         fn apply<T: Copy>(v: &mut Vec<T>, order: &[u32]) {
             let new: Vec<T> = order.iter().map(|&i| v[i as usize]).collect();
             *v = new;
@@ -91,6 +96,15 @@ impl<const D: usize> FluidParticles<D> {
         apply(&mut self.density, order);
         apply(&mut self.pressure, order);
         apply(&mut self.implicit_dv, order);
+    }
+
+    /// Keeps the particles `i` with `keep[i]`, in order.
+    pub fn retain(&mut self, keep: &[bool]) {
+        assert_eq!(keep.len(), self.len());
+        let order: Vec<u32> = (0..self.len() as u32)
+            .filter(|&i| keep[i as usize])
+            .collect();
+        self.select(&order);
     }
 
     /// Bytes held by the particle arrays.

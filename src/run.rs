@@ -85,8 +85,8 @@ fn run_inner<const D: usize>(
         if !stats.pressure.converged && !warned_pressure {
             warned_pressure = true;
             eprintln!(
-                "warning: pressure solve did not converge at step {} (t = {:.4} s): average density error {:.3e} after {} iterations (tolerance {:.1e}); later steps are in the step table",
-                stats.step, stats.time, stats.pressure.density_error_avg, stats.pressure.iterations, sim.settings().pressure.tolerance
+                "warning: pressure solve did not converge at step {} (t = {:.4} s): average density error {:.3e} (fluid), {:.3e} (wall rows) after {} iterations (tolerance {:.1e}); later steps are in the step table",
+                stats.step, stats.time, stats.pressure.density_error_avg, stats.pressure.wall_error_avg, stats.pressure.iterations, sim.settings().pressure.tolerance
             );
         }
         if let Some(cg) = stats.velocity.as_ref().filter(|c| !c.converged) {

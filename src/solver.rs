@@ -29,6 +29,7 @@ use crate::scene::{
     self, BodyKind, Boundary, Coupling, PressureSolverSettings, Scene, SceneError, Shape, TimeStep,
     VelocitySolverSettings,
 };
+use crate::sources::Sources;
 use std::time::Instant;
 
 fn ms_since(t: Instant) -> Real {
@@ -63,6 +64,12 @@ pub struct StepStats {
     pub absorbed_volume: Real,
     /// Mean saturation (Eq. 12) over all solid particles; 0 without solids.
     pub saturation_mean: Real,
+    /// Number of fluid particles after the step (changes only with inflows and drains).
+    pub fluid_particles: usize,
+    /// Fluid volume at rest density added by inflows since the start, m³ (m² in 2D).
+    pub inflow_volume: Real,
+    /// Fluid volume at rest density removed by drains since the start, m³ (m² in 2D).
+    pub drained_volume: Real,
     /// Per porous body, in scene order.
     pub bodies: Vec<BodyStats>,
     /// Wall-clock milliseconds of the parts of the step.
@@ -216,6 +223,10 @@ pub struct Simulation<const D: usize> {
     porous_ms: Real,
     /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
     pressure_guess: Vec<Vector<D>>,
+    /// Inflows and drains.
+    sources: Sources<D>,
+    /// The id the next fluid particle added by an inflow gets.
+    next_fluid_id: u32,
     time: Real,
     step: u64,
     v_star: Vec<Vector<D>>,
@@ -440,6 +451,8 @@ impl<const D: usize> Simulation<D> {
             skeleton_volume,
             solid_saturated: Vec::new(),
             phase_density: Vec::new(),
+            sources: Sources::new(scene),
+            next_fluid_id: sample.position.len() as u32,
             time: 0.0,
             step: 0,
             v_star: Vec::new(),
@@ -1042,6 +1055,13 @@ impl<const D: usize> Simulation<D> {
         if !self.rigid.is_empty() {
             self.move_rigid_bodies(dt);
         }
+        if !self.sources.is_empty() {
+            let rho0 = self.settings.rest_density;
+            let mass = rho0 * scene::lattice_volume(&self.kernel, self.settings.particle_radius);
+            self.sources.drain(&mut self.fluid, rho0);
+            self.sources
+                .refill(&mut self.fluid, mass, rho0, &mut self.next_fluid_id);
+        }
         self.step += 1;
         self.time += dt;
         let (v, m) = (&self.fluid.velocity, &self.fluid.mass);
@@ -1073,6 +1093,9 @@ impl<const D: usize> Simulation<D> {
                     / self.solid.len() as Real
             },
             bodies,
+            fluid_particles: self.fluid.len(),
+            inflow_volume: self.sources.added_volume,
+            drained_volume: self.sources.drained_volume,
             timing: StepTiming {
                 neighbors_ms: ms(t0, t1),
                 density_ms: ms(t1, t2),

@@ -18,6 +18,7 @@ use clap::Parser;
 use polars::prelude::{Column, DataFrame};
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
 
 /// Checks the config field `dim` (2 or 3).
 pub fn require_dim(dim: usize) -> Result<(), String> {
@@ -303,6 +304,18 @@ impl Study {
         scene: &Scene,
         observers: &mut [&mut dyn Observer<D>],
     ) -> Result<Simulation<D>, String> {
+        self.try_simulate_until(case, scene, observers, None)
+    }
+
+    /// [`try_simulate`](Self::try_simulate) that also ends when an observer sets `stop` (a study that detects a
+    /// steady state, for example); the scene's end time is then the upper limit.
+    pub fn try_simulate_until<const D: usize>(
+        &mut self,
+        case: &str,
+        scene: &Scene,
+        observers: &mut [&mut dyn Observer<D>],
+        stop: Option<&AtomicBool>,
+    ) -> Result<Simulation<D>, String> {
         let mut sim =
             Simulation::<D>::from_scene(scene).map_err(|e| format!("scene error: {e}"))?;
         println!(
@@ -322,7 +335,7 @@ impl Study {
             }
             all.push(&mut self.tables);
             all.push(&mut self.recorder);
-            run(&mut sim, scene.end_time, &mut all, None)
+            run(&mut sim, scene.end_time, &mut all, stop)
         };
         println!(
             "{}: case {case}: {} steps in {:.1} s wall",

@@ -188,6 +188,8 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             saturated: false,
         }],
         coupling: Default::default(),
+        inflows: Vec::new(),
+        drains: Vec::new(),
         stability: Default::default(),
         output: Default::default(),
     }

@@ -179,6 +179,8 @@ fn base_scene(c: &Config, dt: Real, end_time: Real) -> Scene {
         boundaries: Vec::new(),
         porous_bodies: Vec::new(),
         coupling: Coupling::Implicit,
+        inflows: Vec::new(),
+        drains: Vec::new(),
         stability: Default::default(),
         output: Default::default(),
     }

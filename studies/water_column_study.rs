@@ -160,6 +160,8 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
         })],
         porous_bodies: Vec::new(),
         coupling: Default::default(),
+        inflows: Vec::new(),
+        drains: Vec::new(),
         stability: Default::default(),
         output: Default::default(),
     }

@@ -205,6 +205,57 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
 }
 
 #[test]
+fn malformed_inflows_and_drains_are_rejected_with_exit_code_2() {
+    let with = |extra: &str| variant("\"boundaries\"", &format!("{extra}, \"boundaries\""));
+    let inflow = r#""inflows": [{"min": [0.0, 0.0], "max": [0.1, 0.3], "level": 0.2}]"#;
+    let path = scene_file("good_inflow", &with(inflow));
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "level_above_region",
+            with(&inflow.replace("0.2}", "0.5}")),
+            "inflows[0].level",
+        ),
+        (
+            "level_below_one_spacing",
+            with(&inflow.replace("0.2}", "0.01}")),
+            "inflows[0].level",
+        ),
+        (
+            "missing_level",
+            with(&inflow.replace(", \"level\": 0.2", "")),
+            "level",
+        ),
+        (
+            "inflow_wrong_dimension",
+            with(&inflow.replace("[0.1, 0.3]", "[0.1, 0.3, 0.1]")),
+            "inflows[0].max",
+        ),
+        (
+            "inverted_drain",
+            with(r#""drains": [{"min": [0.3, 0.0], "max": [0.2, 0.3]}]"#),
+            "drains[0].max",
+        ),
+        (
+            "drain_over_inflow",
+            with(&format!(
+                r#"{inflow}, "drains": [{{"min": [0.05, 0.0], "max": [0.2, 0.3]}}]"#
+            )),
+            "drains[0]",
+        ),
+        (
+            "unknown_drain_field",
+            with(r#""drains": [{"min": [0.3, 0.0], "max": [0.4, 0.3], "rate": 1}]"#),
+            "rate",
+        ),
+    ];
+    for (name, text, needle) in &cases {
+        expect_rejected(name, text, needle);
+    }
+}
+
+#[test]
 fn missing_file_is_bad_input() {
     let (code, msg) = porous(&["check", "/nonexistent/scene.json"]);
     assert_eq!(code, 2, "{msg}");

@@ -32,7 +32,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 22] = [
+pub const STEP_COLUMNS: [&str; 25] = [
     "case",
     "step",
     "time",
@@ -48,6 +48,9 @@ pub const STEP_COLUMNS: [&str; 22] = [
     "max_speed",
     "absorbed_volume",
     "saturation_mean",
+    "fluid_particles",
+    "inflow_volume",
+    "drained_volume",
     "neighbors_ms",
     "density_ms",
     "velocity_ms",
@@ -137,6 +140,9 @@ struct StepRows {
     max_speed: Vec<Real>,
     absorbed_volume: Vec<Real>,
     saturation_mean: Vec<Real>,
+    fluid_particles: Vec<u64>,
+    inflow_volume: Vec<Real>,
+    drained_volume: Vec<Real>,
     neighbors_ms: Vec<Real>,
     density_ms: Vec<Real>,
     velocity_ms: Vec<Real>,
@@ -171,6 +177,9 @@ impl StepRows {
         self.max_speed.push(s.max_speed);
         self.absorbed_volume.push(s.absorbed_volume);
         self.saturation_mean.push(s.saturation_mean);
+        self.fluid_particles.push(s.fluid_particles as u64);
+        self.inflow_volume.push(s.inflow_volume);
+        self.drained_volume.push(s.drained_volume);
         let t = &s.timing;
         self.neighbors_ms.push(t.neighbors_ms);
         self.density_ms.push(t.density_ms);
@@ -200,13 +209,16 @@ impl StepRows {
             Column::new(c[12].into(), &self.max_speed[from..]),
             Column::new(c[13].into(), &self.absorbed_volume[from..]),
             Column::new(c[14].into(), &self.saturation_mean[from..]),
-            Column::new(c[15].into(), &self.neighbors_ms[from..]),
-            Column::new(c[16].into(), &self.density_ms[from..]),
-            Column::new(c[17].into(), &self.velocity_ms[from..]),
-            Column::new(c[18].into(), &self.pressure_ms[from..]),
-            Column::new(c[19].into(), &self.integrate_ms[from..]),
-            Column::new(c[20].into(), &self.porous_ms[from..]),
-            Column::new(c[21].into(), &self.wall_ms[from..]),
+            Column::new(c[15].into(), &self.fluid_particles[from..]),
+            Column::new(c[16].into(), &self.inflow_volume[from..]),
+            Column::new(c[17].into(), &self.drained_volume[from..]),
+            Column::new(c[18].into(), &self.neighbors_ms[from..]),
+            Column::new(c[19].into(), &self.density_ms[from..]),
+            Column::new(c[20].into(), &self.velocity_ms[from..]),
+            Column::new(c[21].into(), &self.pressure_ms[from..]),
+            Column::new(c[22].into(), &self.integrate_ms[from..]),
+            Column::new(c[23].into(), &self.porous_ms[from..]),
+            Column::new(c[24].into(), &self.wall_ms[from..]),
         ])
     }
 }

@@ -95,6 +95,12 @@ pub struct Scene {
     /// How the fluid–solid coupling forces (drag, adhesion) enter the step.
     #[serde(default)]
     pub coupling: Coupling,
+    /// Regions kept filled with fluid up to a free-surface height: constant-head reservoirs (see `sources`).
+    #[serde(default)]
+    pub inflows: Vec<Inflow>,
+    /// Boxes where fluid leaves the scene: drains (see `sources`).
+    #[serde(default)]
+    pub drains: Vec<BoxShape>,
     /// Stability guard.
     #[serde(default)]
     pub stability: StabilitySettings,
@@ -210,6 +216,19 @@ pub enum Boundary {
     Tank(TankShape),
     /// A solid obstacle filling `[min, max]` (walls sampled inside it); fluid stays outside.
     Box(BoxShape),
+}
+
+/// A constant-head inflow: fluid is added in the box `[min, max]` whenever its free surface there is below `level`
+/// (see `sources`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Inflow {
+    /// Lower corner of the region in metres.
+    pub min: Vec<Real>,
+    /// Upper corner of the region in metres.
+    pub max: Vec<Real>,
+    /// Height of the free surface to keep, in metres along the last axis (within `[min, max]`).
+    pub level: Real,
 }
 
 /// A container.

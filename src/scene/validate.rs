@@ -382,6 +382,36 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             }
         }
     }
+    // Open boundaries.
+    for (k, b) in s.inflows.iter().enumerate() {
+        let field = format!("inflows[{k}]");
+        box_corners(&field, &b.min, &b.max, dim, spacing)?;
+        in_range(
+            &format!("{field}.level"),
+            b.level,
+            b.min[dim - 1] + spacing,
+            b.max[dim - 1],
+            &format!(
+                "in [min + 2r, max] = [{}, {}] along the last axis",
+                b.min[dim - 1] + spacing,
+                b.max[dim - 1]
+            ),
+        )?;
+    }
+    for (k, b) in s.drains.iter().enumerate() {
+        let field = format!("drains[{k}]");
+        box_corners(&field, &b.min, &b.max, dim, spacing)?;
+        for (j, i) in s.inflows.iter().enumerate() {
+            if overlaps(&b.min, &b.max, &i.min, &i.max, tol) {
+                return Err(SceneError::invalid(
+                    field,
+                    format!(
+                        "overlaps inflows[{j}]: fluid would be added and removed in the same place"
+                    ),
+                ));
+            }
+        }
+    }
     if particle_estimate > MAX_PARTICLES {
         return Err(SceneError::invalid(
             "particle_radius",

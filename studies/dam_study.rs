@@ -1,0 +1,798 @@
+//! `dam_study` (the paper's Fig. 7): steady seepage through a homogeneous trapezoidal earth dam against
+//! Casagrande's phreatic line.
+//!
+//! A fixed porous dam (`dam_height`, `crest_width`, `upstream_slope`, `downstream_slope` horizontal per vertical,
+//! `porosity`, drag `porous_viscosity`, no capillarity) stands on the impervious floor of a tank. Upstream, a
+//! reservoir of depth `water_level` is held at that level by a constant-head inflow at its far end
+//! (`sources`); downstream of the dam's toe a drain takes the seepage away, so no tail water builds up. The dam
+//! starts dry.
+//!
+//! **Steady state** is detected, not assumed: every `steady_window` seconds the study averages the outflow (the
+//! rate the drain receives water), the seepage discharge through a vertical section in the middle of the dam's core
+//! and the phreatic line; the run is steady when all three changed by less than `steady_tolerance` since the
+//! previous window (the rates relative to themselves, the line as RMS over the core relative to `dam_height`).
+//! The run stops there (or fails the check at `max_time`).
+//!
+//! **Phreatic line**: for each x bin of width 2r across the dam, the height where the solid saturation (Eq. 12,
+//! averaged over each lattice row of the bin) crosses 0.5, found from the top and interpolated between rows; a bin
+//! saturated up to the dam's surface gives the surface. Averaged over the last window's samples. The prediction is
+//! [`Casagrande`] (Kozeny's parabola with Casagrande's entrance correction and exit point).
+//!
+//! Checks: the run reached a steady state; RMS vertical distance over the core (`x_B + 0.25 m` to
+//! `x_exit − 0.3 m`) ≤ 5 % of `dam_height`, maximum ≤ 10 %; the seepage exits on the downstream face (the first bin
+//! downstream of the crest saturated to the surface lies on the face, and the drain received water) at a height
+//! within `0.05 dam_height` of Casagrande's; a second run with `second_porous_viscosity` gives the same line
+//! (RMS difference over the core ≤ 2 % of `dam_height`).
+//!
+//! Writes `phreatic_line.csv` (`x,measured_y,casagrande_y`, x from the upstream toe and y from the floor in metres,
+//! for the main run; `casagrande_y` follows the upstream face below B and the downstream face below the exit),
+//! `windows.csv` (`porous_viscosity,time,discharge,drained_rate,line_change`) and the report. The recording shows
+//! the dam coloured by saturation, the fluid by Eq. 4 density, and the lines `overlay/casagrande_line` (grey) and
+//! `overlay/phreatic_line` (blue, every window).
+
+use polars::prelude::Column;
+use porous_sph::analytic::Casagrande;
+use porous_sph::math::Real;
+use porous_sph::run::Observer;
+use porous_sph::scene::{
+    Boundary, BoxShape, FluidBlock, FluidMaterial, Inflow, PorousBody, PressureSolverSettings,
+    Scene, Shape, TankShape, TimeStep,
+};
+use porous_sph::solver::{Simulation, StepStats};
+use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+#[derive(Serialize, Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct Config {
+    /// Space dimension (2: a cross-section; 3: a slab `depth` thick).
+    dim: usize,
+    /// Particle radius in metres.
+    particle_radius: Real,
+    /// Height of the dam in metres.
+    dam_height: Real,
+    /// Length of the crest in metres.
+    crest_width: Real,
+    /// Upstream face slope, horizontal per vertical.
+    upstream_slope: Real,
+    /// Downstream face slope, horizontal per vertical.
+    downstream_slope: Real,
+    /// Upstream water depth in metres (held constant).
+    water_level: Real,
+    /// Porosity of the dam.
+    porosity: Real,
+    /// Drag viscosity `μ_por` (Eq. 16) of the main run in Pa·s.
+    porous_viscosity: Real,
+    /// `μ_por` of the run that checks the line does not depend on it, Pa·s; `null` skips that run and check.
+    second_porous_viscosity: Option<Real>,
+    /// Density of the dam's solid material in kg/m³ (the dam is fixed; it only enters the outputs).
+    solid_density: Real,
+    /// Horizontal length of the reservoir upstream of the dam's toe, metres.
+    reservoir_length: Real,
+    /// Length of floor downstream of the dam's toe, metres (its downstream half is the drain).
+    tail_length: Real,
+    /// 3D only: thickness of the slab in metres.
+    depth: Real,
+    /// Fluid viscosity in Pa·s.
+    viscosity: Real,
+    /// Pressure solver tolerance (average relative density error). 5e-4 and 1e-4 gave the same line (RMS 2.8 % and
+    /// 2.7 % of the height, exit 0.263 and 0.259 m, quick size) at 8 against 23 pressure iterations per step.
+    pressure_tolerance: Real,
+    /// CFL number of the adaptive time step.
+    cfl: Real,
+    /// Largest time step in seconds.
+    max_dt: Real,
+    /// Length of the averaging windows of the steady-state test, seconds.
+    steady_window: Real,
+    /// Relative change between windows below which the run is steady.
+    steady_tolerance: Real,
+    /// Simulated seconds after which the run gives up on reaching a steady state.
+    max_time: Real,
+    /// Simulated seconds between samples of the line and the discharge.
+    sample_interval: Real,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            dim: 2,
+            particle_radius: 0.01,
+            dam_height: 1.0,
+            crest_width: 0.3,
+            upstream_slope: 1.5,
+            downstream_slope: 1.5,
+            water_level: 0.8,
+            porosity: 0.5,
+            porous_viscosity: 0.15,
+            second_porous_viscosity: Some(0.3),
+            solid_density: 2000.0,
+            reservoir_length: 0.6,
+            tail_length: 0.3,
+            depth: 0.1,
+            viscosity: 0.01,
+            pressure_tolerance: 5e-4,
+            cfl: 0.4,
+            max_dt: 0.002,
+            steady_window: 4.0,
+            steady_tolerance: 0.02,
+            max_time: 80.0,
+            sample_interval: 0.05,
+        }
+    }
+}
+
+impl StudyConfig for Config {
+    fn quick() -> Self {
+        Self {
+            particle_radius: 0.0125,
+            ..Self::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        require_dim(self.dim)?;
+        require_positive(&[
+            ("particle_radius", self.particle_radius),
+            ("dam_height", self.dam_height),
+            ("crest_width", self.crest_width),
+            ("upstream_slope", self.upstream_slope),
+            ("downstream_slope", self.downstream_slope),
+            ("water_level", self.water_level),
+            ("porosity", self.porosity),
+            ("porous_viscosity", self.porous_viscosity),
+            ("solid_density", self.solid_density),
+            ("reservoir_length", self.reservoir_length),
+            ("tail_length", self.tail_length),
+            ("depth", self.depth),
+            ("pressure_tolerance", self.pressure_tolerance),
+            ("cfl", self.cfl),
+            ("max_dt", self.max_dt),
+            ("steady_window", self.steady_window),
+            ("steady_tolerance", self.steady_tolerance),
+            ("max_time", self.max_time),
+            ("sample_interval", self.sample_interval),
+        ])?;
+        if let Some(mu) = self.second_porous_viscosity {
+            require_positive(&[("second_porous_viscosity", mu)])?;
+        }
+        if self.porosity >= 1.0 {
+            return Err(format!(
+                "config field `porosity` must be < 1 (got {})",
+                self.porosity
+            ));
+        }
+        if self.water_level >= self.dam_height {
+            return Err(format!(
+                "config field `water_level` must be below `dam_height` = {} (got {}): the dam must not overflow",
+                self.dam_height, self.water_level
+            ));
+        }
+        if self.downstream_slope < 1.0 / (60.0 as Real).to_radians().tan() {
+            return Err(format!(
+                "config field `downstream_slope` must be at least cot 60° = 0.577 for Casagrande's exit formula (got {})",
+                self.downstream_slope
+            ));
+        }
+        if self.steady_window < 2.0 * self.sample_interval {
+            return Err(
+                "config field `steady_window` must hold at least two `sample_interval`s".into(),
+            );
+        }
+        if self.viscosity < 0.0 {
+            return Err("config field `viscosity` must be >= 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// The dam's geometry in study coordinates (x from the upstream toe, y up).
+#[derive(Clone, Copy, Debug)]
+struct Dam {
+    height: Real,
+    upstream_slope: Real,
+    downstream_slope: Real,
+    crest_start: Real,
+    crest_end: Real,
+    toe: Real,
+}
+
+impl Dam {
+    fn new(c: &Config) -> Self {
+        let crest_start = c.upstream_slope * c.dam_height;
+        let crest_end = crest_start + c.crest_width;
+        Self {
+            height: c.dam_height,
+            upstream_slope: c.upstream_slope,
+            downstream_slope: c.downstream_slope,
+            crest_start,
+            crest_end,
+            toe: crest_end + c.downstream_slope * c.dam_height,
+        }
+    }
+
+    /// Height of the dam's surface at `x`.
+    fn surface(&self, x: Real) -> Real {
+        if x <= self.crest_start {
+            (x / self.upstream_slope).max(0.0)
+        } else if x <= self.crest_end {
+            self.height
+        } else {
+            ((self.toe - x) / self.downstream_slope).max(0.0)
+        }
+    }
+}
+
+/// A point of the scene: `(x, y)` of the cross-section, at depth 0 (3D).
+fn point(dim: usize, x: Real, y: Real, z: Real) -> Vec<Real> {
+    if dim == 2 {
+        vec![x, y]
+    } else {
+        vec![x, z, y]
+    }
+}
+
+fn scene(c: &Config, porous_viscosity: Real) -> Scene {
+    let d = c.dim;
+    let dam = Dam::new(c);
+    let x0 = -c.reservoir_length;
+    let x1 = dam.toe + c.tail_length;
+    let top = 1.2 * c.dam_height;
+    let z = if d == 3 { c.depth } else { 0.0 };
+    let inflow_width = (0.3 * c.reservoir_length).max(4.0 * c.particle_radius);
+    Scene {
+        dim: d,
+        particle_radius: c.particle_radius,
+        gravity: None,
+        end_time: c.max_time,
+        time_step: TimeStep::Cfl {
+            number: c.cfl,
+            min_dt: 1e-5,
+            max_dt: c.max_dt,
+        },
+        fluid: FluidMaterial {
+            rest_density: 1000.0,
+            viscosity: c.viscosity,
+        },
+        pressure_solver: PressureSolverSettings {
+            tolerance: c.pressure_tolerance,
+            max_iterations: 200,
+            ..Default::default()
+        },
+        velocity_solver: Default::default(),
+        fluid_blocks: vec![FluidBlock {
+            min: point(d, x0, 0.0, 0.0),
+            max: point(d, c.upstream_slope * c.water_level, c.water_level, z),
+            velocity: None,
+        }],
+        boundaries: vec![Boundary::Tank(TankShape {
+            min: point(d, x0, 0.0, 0.0),
+            max: point(d, x1, top, z),
+            open_top: true,
+        })],
+        porous_bodies: vec![PorousBody {
+            shape: Shape::Polygon {
+                vertices: vec![
+                    [0.0, 0.0],
+                    [dam.crest_start, c.dam_height],
+                    [dam.crest_end, c.dam_height],
+                    [dam.toe, 0.0],
+                ],
+                extent: (d == 3).then_some([0.0, c.depth]),
+            },
+            porosity: c.porosity,
+            solid_density: c.solid_density,
+            kind: Default::default(),
+            drag: porous_viscosity,
+            adhesion: 0.0,
+            adhesion_falloff: 0.0,
+            saturated: false,
+        }],
+        coupling: Default::default(),
+        inflows: vec![Inflow {
+            min: point(d, x0, 0.0, 0.0),
+            max: point(d, x0 + inflow_width, top, z),
+            level: c.water_level,
+        }],
+        drains: vec![BoxShape {
+            min: point(d, dam.toe + 0.5 * c.tail_length, -c.dam_height, 0.0),
+            max: point(d, x1 + c.dam_height, top + c.dam_height, z),
+        }],
+        stability: Default::default(),
+        output: Default::default(),
+    }
+}
+
+/// One averaging window of the steady-state test.
+#[derive(Clone, Debug)]
+struct Window {
+    end: Real,
+    discharge: Real,
+    drained_rate: Real,
+    line: Vec<Real>,
+    /// Mean exit height over the window's samples (NaN if no water left the downstream face).
+    exit_height: Real,
+    /// RMS change of the line over the core against the previous window, relative to the dam height.
+    line_change: Real,
+}
+
+/// Samples the phreatic line and the discharge, closes windows and stops the run once it is steady.
+struct DamProbe<'a> {
+    dam: Dam,
+    casagrande: Casagrande,
+    spacing: Real,
+    bins: usize,
+    rows: usize,
+    /// x of the discharge section and its half width.
+    section: (Real, Real),
+    /// Width (m) the discharge is per: 1 in 2D, the slab depth in 3D.
+    width: Real,
+    sample_interval: Real,
+    window: Real,
+    tolerance: Real,
+    next_sample: Real,
+    window_end: Real,
+    drained_at_start: Real,
+    line_sum: Vec<Real>,
+    line_count: Vec<u32>,
+    exit_sum: Real,
+    exit_count: u32,
+    discharge_sum: Real,
+    discharge_count: u32,
+    windows: Vec<Window>,
+    steady_at: Option<Real>,
+    stop: &'a AtomicBool,
+}
+
+impl<'a> DamProbe<'a> {
+    fn new(c: &Config, stop: &'a AtomicBool) -> Self {
+        let dam = Dam::new(c);
+        let casagrande = Casagrande::new(
+            c.dam_height,
+            c.crest_width,
+            c.upstream_slope,
+            c.downstream_slope,
+            c.water_level,
+        );
+        let spacing = 2.0 * c.particle_radius;
+        let bins = (dam.toe / spacing).ceil() as usize;
+        let (c0, c1) = casagrande.core();
+        Self {
+            dam,
+            casagrande,
+            spacing,
+            bins,
+            rows: (c.dam_height / spacing).ceil() as usize + 2,
+            section: (0.5 * (c0 + c1), 2.0 * c.particle_radius),
+            width: if c.dim == 3 { c.depth } else { 1.0 },
+            sample_interval: c.sample_interval,
+            window: c.steady_window,
+            tolerance: c.steady_tolerance,
+            next_sample: c.sample_interval,
+            window_end: c.steady_window,
+            drained_at_start: 0.0,
+            line_sum: vec![0.0; bins],
+            line_count: vec![0; bins],
+            exit_sum: 0.0,
+            exit_count: 0,
+            discharge_sum: 0.0,
+            discharge_count: 0,
+            windows: Vec::new(),
+            steady_at: None,
+            stop,
+        }
+    }
+
+    fn bin_x(&self, b: usize) -> Real {
+        (b as Real + 0.5) * self.spacing
+    }
+
+    /// The phreatic line now: per bin the measured height (NaN where the bin is dry).
+    fn sample_line<const D: usize>(&self, sim: &Simulation<D>) -> Vec<Real> {
+        let s = sim.solid();
+        let (nb, nr) = (self.bins, self.rows);
+        let mut sum = vec![0.0; nb * nr];
+        let mut count = vec![0u32; nb * nr];
+        let r = 0.5 * self.spacing;
+        for (x, &sat) in s.position.iter().zip(&s.saturation) {
+            let b = (x[0] / self.spacing).floor();
+            let j = ((x[D - 1] - r) / self.spacing).round();
+            if b >= 0.0 && (b as usize) < nb && j >= 0.0 && (j as usize) < nr {
+                let k = b as usize * nr + j as usize;
+                sum[k] += sat;
+                count[k] += 1;
+            }
+        }
+        let mut height = vec![Real::NAN; nb];
+        for b in 0..nb {
+            let rows: Vec<(Real, Real)> = (0..nr)
+                .filter(|&j| count[b * nr + j] > 0)
+                .map(|j| {
+                    (
+                        r + j as Real * self.spacing,
+                        sum[b * nr + j] / count[b * nr + j] as Real,
+                    )
+                })
+                .collect();
+            let Some(top) = rows.len().checked_sub(1) else {
+                continue;
+            };
+            if let Some(k) = (0..rows.len()).rev().find(|&k| rows[k].1 >= 0.5) {
+                if k == top {
+                    height[b] = rows[k].0 + r;
+                } else {
+                    let ((ya, sa), (yb, sb)) = (rows[k], rows[k + 1]);
+                    height[b] = ya + (sa - 0.5) / (sa - sb) * (yb - ya);
+                }
+            }
+        }
+        height
+    }
+
+    /// Height of the exit point: the top of the water film leaving the downstream face (fluid particles between
+    /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count). `None` while no
+    /// water leaves the face.
+    fn exit_height<const D: usize>(&self, sim: &Simulation<D>) -> Option<Real> {
+        let dam = &self.dam;
+        let r = 0.5 * self.spacing;
+        let norm = (1.0 + dam.downstream_slope * dam.downstream_slope).sqrt();
+        let mut heights: Vec<Real> = sim
+            .fluid()
+            .position
+            .iter()
+            .filter(|x| x[0] > dam.crest_end && x[0] < dam.toe)
+            .filter(|x| {
+                let outside = ((x[0] - dam.toe) + dam.downstream_slope * x[D - 1]) / norm;
+                outside > 0.5 * r && outside <= 4.0 * r
+            })
+            .map(|x| x[D - 1])
+            .collect();
+        heights.sort_by(|a, b| b.total_cmp(a));
+        heights.get(2).copied()
+    }
+
+    /// Seepage discharge per unit width through the vertical section `x = section.0` (m²/s).
+    fn discharge<const D: usize>(&self, sim: &Simulation<D>) -> Real {
+        let f = sim.fluid();
+        let rho0 = sim.settings().rest_density;
+        let (xs, half) = self.section;
+        let flux: Real = (0..f.len())
+            .filter(|&i| (f.position[i][0] - xs).abs() < half)
+            .map(|i| f.mass[i] / rho0 * f.velocity[i][0])
+            .sum();
+        flux / (2.0 * half * self.width)
+    }
+
+    fn close_window(&mut self, sim_time: Real, drained: Real) {
+        let line: Vec<Real> = self
+            .line_sum
+            .iter()
+            .zip(&self.line_count)
+            .map(|(&s, &n)| if n > 0 { s / n as Real } else { Real::NAN })
+            .collect();
+        let discharge = self.discharge_sum / self.discharge_count.max(1) as Real;
+        let drained_rate = (drained - self.drained_at_start) / self.window / self.width;
+        let exit_height = if self.exit_count > 0 {
+            self.exit_sum / self.exit_count as Real
+        } else {
+            Real::NAN
+        };
+        let line_change = self.windows.last().map_or(Real::INFINITY, |prev| {
+            core_rms(&self.core_bins(), &line, &prev.line) / self.dam.height
+        });
+        let previous = self.windows.last().map(|w| (w.discharge, w.drained_rate));
+        self.windows.push(Window {
+            end: sim_time,
+            discharge,
+            drained_rate,
+            line,
+            exit_height,
+            line_change,
+        });
+        let steady_rate =
+            |now: Real, before: Real| now > 0.0 && (now - before).abs() <= self.tolerance * now;
+        let rates_steady = previous
+            .is_some_and(|(q, out)| steady_rate(discharge, q) && steady_rate(drained_rate, out));
+        if rates_steady && line_change <= self.tolerance && self.steady_at.is_none() {
+            self.steady_at = Some(sim_time);
+            self.stop.store(true, Ordering::Relaxed);
+        }
+        self.line_sum.fill(0.0);
+        self.line_count.fill(0);
+        self.exit_sum = 0.0;
+        self.exit_count = 0;
+        self.discharge_sum = 0.0;
+        self.discharge_count = 0;
+        self.drained_at_start = drained;
+    }
+
+    /// `(bin, x)` of the bins inside the core.
+    fn core_bins(&self) -> Vec<(usize, Real)> {
+        let (c0, c1) = self.casagrande.core();
+        (0..self.bins)
+            .map(|b| (b, self.bin_x(b)))
+            .filter(|&(_, x)| x >= c0 && x <= c1)
+            .collect()
+    }
+}
+
+/// RMS difference of two lines over the given bins (bins where either is NaN count as the full dam height apart).
+fn core_rms(bins: &[(usize, Real)], a: &[Real], b: &[Real]) -> Real {
+    if bins.is_empty() {
+        return Real::NAN;
+    }
+    let sum: Real = bins
+        .iter()
+        .map(|&(k, _)| {
+            let d = a[k] - b[k];
+            if d.is_finite() {
+                d * d
+            } else {
+                Real::INFINITY
+            }
+        })
+        .sum();
+    (sum / bins.len() as Real).sqrt()
+}
+
+impl<const D: usize> Observer<D> for DamProbe<'_> {
+    fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()> {
+        if stats.time + 1e-12 >= self.next_sample {
+            self.next_sample += self.sample_interval;
+            let sample = self.sample_line(sim);
+            for (b, &y) in sample.iter().enumerate() {
+                if y.is_finite() {
+                    self.line_sum[b] += y;
+                    self.line_count[b] += 1;
+                }
+            }
+            if let Some(y) = self.exit_height(sim) {
+                self.exit_sum += y;
+                self.exit_count += 1;
+            }
+            self.discharge_sum += self.discharge(sim);
+            self.discharge_count += 1;
+        }
+        if stats.time + 1e-12 >= self.window_end {
+            self.window_end += self.window;
+            self.close_window(stats.time, stats.drained_volume);
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of one run.
+struct DamRun {
+    porous_viscosity: Real,
+    windows: Vec<Window>,
+    steady_at: Option<Real>,
+    wall_s: Real,
+}
+
+fn run_dam<const D: usize>(
+    study: &mut Study,
+    c: &Config,
+    porous_viscosity: Real,
+) -> Option<DamRun> {
+    let case = format!("mu_{porous_viscosity}");
+    let stop = AtomicBool::new(false);
+    let mut probe = DamProbe::new(c, &stop);
+    let scene = scene(c, porous_viscosity);
+    let (x_exit, _) = probe.casagrande.exit();
+    let expected: Vec<[Real; 2]> = (0..=200)
+        .map(|k| {
+            let x = probe.dam.toe * k as Real / 200.0;
+            [
+                x,
+                casagrande_height(&probe.casagrande, &probe.dam, x_exit, x),
+            ]
+        })
+        .collect();
+    study.recorder.set_case(&case, 1.0 / 30.0);
+    if let Err(e) = study
+        .recorder
+        .log_line("overlay/casagrande_line", 0.0, &expected, [40, 40, 40])
+    {
+        eprintln!("dam_study: could not record the Casagrande line: {e:#}");
+    }
+    let started = std::time::Instant::now();
+    let result = study.try_simulate_until::<D>(&case, &scene, &mut [&mut probe], Some(&stop));
+    let wall_s = started.elapsed().as_secs_f64();
+    let sim = match result {
+        Ok(sim) => sim,
+        Err(message) => {
+            study.record_unstable(&case, &message);
+            return None;
+        }
+    };
+    let s = sim.solid();
+    let coordinate = |axis: usize| s.position.iter().map(|x| x[axis]).collect::<Vec<_>>();
+    study.write_table(
+        &format!("saturation_{case}.csv"),
+        vec![
+            Column::new("x".into(), coordinate(0)),
+            Column::new("y".into(), coordinate(D - 1)),
+            Column::new("saturation".into(), s.saturation.clone()),
+        ],
+    );
+    for w in &probe.windows {
+        let measured: Vec<[Real; 2]> = w
+            .line
+            .iter()
+            .enumerate()
+            .filter(|(_, y)| y.is_finite())
+            .map(|(b, &y)| [probe.bin_x(b), y])
+            .collect();
+        let _ = study
+            .recorder
+            .log_line("overlay/phreatic_line", w.end, &measured, [30, 90, 200]);
+        let _ = study
+            .recorder
+            .log_scalar("discharge", w.end, 0, w.discharge);
+    }
+    Some(DamRun {
+        porous_viscosity,
+        windows: probe.windows,
+        steady_at: probe.steady_at,
+        wall_s,
+    })
+}
+
+/// The expected saturated region's top: the upstream face below B, Casagrande's line from B to the exit, the
+/// downstream face below the exit.
+fn casagrande_height(c: &Casagrande, dam: &Dam, x_exit: Real, x: Real) -> Real {
+    if x < c.x_b || x > x_exit {
+        dam.surface(x)
+    } else {
+        c.line(x).unwrap_or(Real::NAN)
+    }
+}
+
+fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
+    let h = c.dam_height;
+    let Some(main) = run_dam::<D>(study, c, c.porous_viscosity) else {
+        return;
+    };
+    let never = AtomicBool::new(false);
+    let probe_geometry = DamProbe::new(c, &never);
+    let cas = probe_geometry.casagrande;
+    let dam = probe_geometry.dam;
+    let (x_exit, y_exit) = cas.exit();
+    let core = probe_geometry.core_bins();
+    let mut by_mu = Vec::new();
+    let second = c
+        .second_porous_viscosity
+        .and_then(|mu| run_dam::<D>(study, c, mu));
+    for run in [Some(main), second].into_iter().flatten() {
+        let case = format!("mu_{}", run.porous_viscosity);
+        println!(
+            "dam_study: case {case}: steady at {:?} s simulated, {:.1} s wall",
+            run.steady_at, run.wall_s
+        );
+        study.check(
+            &case,
+            "steady state reached (simulated s)",
+            run.steady_at.unwrap_or(Real::NAN),
+            c.max_time,
+            0.0,
+            "s",
+            run.steady_at.is_some(),
+        );
+        let last = run.windows.last().cloned();
+        let Some(last) = last else {
+            continue;
+        };
+        let expected: Vec<Real> = (0..probe_geometry.bins)
+            .map(|b| casagrande_height(&cas, &dam, x_exit, probe_geometry.bin_x(b)))
+            .collect();
+        let rms = core_rms(&core, &last.line, &expected);
+        let max = core
+            .iter()
+            .map(|&(b, _)| (last.line[b] - expected[b]).abs())
+            .fold(0.0, |a: Real, d| {
+                if d.is_finite() {
+                    a.max(d)
+                } else {
+                    Real::INFINITY
+                }
+            });
+        study.check_at_most(
+            &case,
+            "phreatic line RMS distance over the core / dam_height",
+            rms / h,
+            0.05,
+            "1",
+        );
+        study.check_at_most(
+            &case,
+            "phreatic line max distance over the core / dam_height",
+            max / h,
+            0.10,
+            "1",
+        );
+        let exit_height = last.exit_height;
+        let on_face = exit_height > 0.0 && exit_height < h && last.drained_rate > 0.0;
+        study.check(
+            &case,
+            "seepage leaves through the downstream face (exit height, m)",
+            exit_height,
+            0.5 * h,
+            0.5 * h,
+            "m",
+            on_face,
+        );
+        study.check_close(
+            &case,
+            "exit height / dam_height",
+            exit_height / h,
+            y_exit / h,
+            0.05,
+            "1",
+        );
+        if by_mu.is_empty() {
+            let x: Vec<Real> = (0..probe_geometry.bins)
+                .map(|b| probe_geometry.bin_x(b))
+                .collect();
+            study.write_table(
+                "phreatic_line.csv",
+                vec![
+                    Column::new("x".into(), x),
+                    Column::new("measured_y".into(), last.line.clone()),
+                    Column::new("casagrande_y".into(), expected),
+                ],
+            );
+        }
+        by_mu.push(run);
+    }
+    if by_mu.len() == 2 {
+        let (a, b) = (&by_mu[0].windows, &by_mu[1].windows);
+        if let (Some(a), Some(b)) = (a.last(), b.last()) {
+            study.check_at_most(
+                "viscosities",
+                "line change between porous_viscosity values, RMS / dam_height",
+                core_rms(&core, &a.line, &b.line) / h,
+                0.02,
+                "1",
+            );
+        }
+    }
+    let rows: Vec<(Real, &Window)> = by_mu
+        .iter()
+        .flat_map(|r| r.windows.iter().map(move |w| (r.porous_viscosity, w)))
+        .collect();
+    study.write_table(
+        "windows.csv",
+        vec![
+            Column::new(
+                "porous_viscosity".into(),
+                rows.iter().map(|r| r.0).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "time".into(),
+                rows.iter().map(|r| r.1.end).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "discharge".into(),
+                rows.iter().map(|r| r.1.discharge).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "drained_rate".into(),
+                rows.iter().map(|r| r.1.drained_rate).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "line_change".into(),
+                rows.iter().map(|r| r.1.line_change).collect::<Vec<_>>(),
+            ),
+        ],
+    );
+}
+
+fn main() {
+    let (mut study, config) = Study::start::<Config>("dam_study");
+    if config.dim == 2 {
+        study_dam::<2>(&mut study, &config);
+    } else {
+        study_dam::<3>(&mut study, &config);
+    }
+    study.finish();
+}

@@ -26,13 +26,16 @@
 //!
 //! Writes `phreatic_line.csv` (`x,measured_y,casagrande_y`, x from the upstream toe and y from the floor in metres,
 //! for the main run; `casagrande_y` follows the upstream face below B and the downstream face below the exit),
-//! `windows.csv` (`porous_viscosity,time,discharge,drained_rate,line_change`) and the report. The recording shows
+//! `windows.csv` (`porous_viscosity,time,discharge,drained_rate,inflow_rate,casagrande_discharge,exit_height,
+//! line_change`, rates in m²/s per unit width; `casagrande_discharge` is `k y₀` with the model's hydraulic
+//! conductivity `k = φ u_∞`, for reference, not checked) and the report. The recording shows
 //! the dam coloured by saturation, the fluid by Eq. 4 density, and the lines `overlay/casagrande_line` (grey) and
 //! `overlay/phreatic_line` (blue, every window).
 
 use polars::prelude::Column;
 use porous_sph::analytic::Casagrande;
 use porous_sph::math::Real;
+use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::run::Observer;
 use porous_sph::scene::{
     Boundary, BoxShape, FluidBlock, FluidMaterial, Inflow, PorousBody, PressureSolverSettings,
@@ -309,6 +312,7 @@ struct Window {
     end: Real,
     discharge: Real,
     drained_rate: Real,
+    inflow_rate: Real,
     line: Vec<Real>,
     /// Mean exit height over the window's samples (NaN if no water left the downstream face).
     exit_height: Real,
@@ -333,6 +337,7 @@ struct DamProbe<'a> {
     next_sample: Real,
     window_end: Real,
     drained_at_start: Real,
+    inflow_at_start: Real,
     line_sum: Vec<Real>,
     line_count: Vec<u32>,
     exit_sum: Real,
@@ -371,6 +376,7 @@ impl<'a> DamProbe<'a> {
             next_sample: c.sample_interval,
             window_end: c.steady_window,
             drained_at_start: 0.0,
+            inflow_at_start: 0.0,
             line_sum: vec![0.0; bins],
             line_count: vec![0; bins],
             exit_sum: 0.0,
@@ -463,7 +469,7 @@ impl<'a> DamProbe<'a> {
         flux / (2.0 * half * self.width)
     }
 
-    fn close_window(&mut self, sim_time: Real, drained: Real) {
+    fn close_window(&mut self, sim_time: Real, drained: Real, inflow: Real) {
         let line: Vec<Real> = self
             .line_sum
             .iter()
@@ -472,6 +478,7 @@ impl<'a> DamProbe<'a> {
             .collect();
         let discharge = self.discharge_sum / self.discharge_count.max(1) as Real;
         let drained_rate = (drained - self.drained_at_start) / self.window / self.width;
+        let inflow_rate = (inflow - self.inflow_at_start) / self.window / self.width;
         let exit_height = if self.exit_count > 0 {
             self.exit_sum / self.exit_count as Real
         } else {
@@ -485,6 +492,7 @@ impl<'a> DamProbe<'a> {
             end: sim_time,
             discharge,
             drained_rate,
+            inflow_rate,
             line,
             exit_height,
             line_change,
@@ -504,6 +512,7 @@ impl<'a> DamProbe<'a> {
         self.discharge_sum = 0.0;
         self.discharge_count = 0;
         self.drained_at_start = drained;
+        self.inflow_at_start = inflow;
     }
 
     /// `(bin, x)` of the bins inside the core.
@@ -555,7 +564,7 @@ impl<const D: usize> Observer<D> for DamProbe<'_> {
         }
         if stats.time + 1e-12 >= self.window_end {
             self.window_end += self.window;
-            self.close_window(stats.time, stats.drained_volume);
+            self.close_window(stats.time, stats.drained_volume, stats.inflow_volume);
         }
         Ok(())
     }
@@ -756,33 +765,34 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
             );
         }
     }
+    // Casagrande's discharge per width k y₀, with the model's hydraulic conductivity k = φ u_∞ (MODEL.md, Darcy).
+    let y0 = cas.y0;
+    let darcy = |mu: Real| {
+        let k = c.porosity * c.porosity * 1000.0 * 9.81
+            / (darcy_coefficient(D, 4.0 * c.particle_radius) * mu);
+        k * y0
+    };
     let rows: Vec<(Real, &Window)> = by_mu
         .iter()
         .flat_map(|r| r.windows.iter().map(move |w| (r.porous_viscosity, w)))
         .collect();
+    let column = |name: &str, f: &dyn Fn(Real, &Window) -> Real| {
+        Column::new(
+            name.into(),
+            rows.iter().map(|&(mu, w)| f(mu, w)).collect::<Vec<_>>(),
+        )
+    };
     study.write_table(
         "windows.csv",
         vec![
-            Column::new(
-                "porous_viscosity".into(),
-                rows.iter().map(|r| r.0).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "time".into(),
-                rows.iter().map(|r| r.1.end).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "discharge".into(),
-                rows.iter().map(|r| r.1.discharge).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "drained_rate".into(),
-                rows.iter().map(|r| r.1.drained_rate).collect::<Vec<_>>(),
-            ),
-            Column::new(
-                "line_change".into(),
-                rows.iter().map(|r| r.1.line_change).collect::<Vec<_>>(),
-            ),
+            column("porous_viscosity", &|mu, _| mu),
+            column("time", &|_, w| w.end),
+            column("discharge", &|_, w| w.discharge),
+            column("drained_rate", &|_, w| w.drained_rate),
+            column("inflow_rate", &|_, w| w.inflow_rate),
+            column("casagrande_discharge", &|mu, _| darcy(mu)),
+            column("exit_height", &|_, w| w.exit_height),
+            column("line_change", &|_, w| w.line_change),
         ],
     );
 }

@@ -289,6 +289,8 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
             drag: porous_viscosity,
             adhesion: 0.0,
             adhesion_falloff: 0.0,
+            permeability: None,
+            capillary_rise: None,
             saturated: false,
         }],
         coupling: Default::default(),

@@ -185,6 +185,8 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             drag: porosity * rho0 * g / (darcy_coefficient(d, h) * c.drainage_speed),
             adhesion: 0.0,
             adhesion_falloff: 0.0,
+            permeability: None,
+            capillary_rise: None,
             saturated: false,
         }],
         coupling: Default::default(),

@@ -16,6 +16,11 @@
 //!     that at the largest `μ_por` the explicit run is measurably worse: unstable, or a largest kinetic energy
 //!     above the implicit one by more than 5 %, or faster water in the slab.
 //!
+//! (c) **Physical parameters.** The column again with `permeability` (m²) instead of `μ_por`, at `particle_radius`
+//!     and at half of it, and with the smallest raw `μ_por` at both radii. Checks: with the permeability the speed at
+//!     r/2 is within 10 % of the speed at r; with the raw `μ_por` it is not (`C_d ∝ 1/H²`: a quarter is expected).
+//!     Writes `resolution.csv` (`particle_radius,raw_speed,permeability_speed`).
+//!
 //! Writes `darcy.csv` (`drag_viscosity,dt,porosity,speed,expected_speed,speed_times_drag`) and `wall.csv`
 //! (`drag_viscosity,coupling,stable,max_kinetic_energy_ratio,mean_speed_in_wall,steps,message`).
 
@@ -56,6 +61,9 @@ struct Config {
     measure_from: Real,
     /// ... to the end of the run (seconds).
     drain_time: Real,
+    /// Intrinsic permeability in m² of the resolution check (c); the default matches the middle `μ_por` at the
+    /// quick radius 5 mm (`μ_por = φ² μ / (C_d k)`).
+    permeability: Real,
     /// Drag viscosities of the jet runs in Pa·s.
     wall_drag_viscosities: Vec<Real>,
     /// Porosity of the slab the jet hits.
@@ -87,6 +95,7 @@ impl Default for Config {
             dt: 0.001,
             measure_from: 0.3,
             drain_time: 1.0,
+            permeability: 3.6e-9,
             wall_drag_viscosities: vec![10.0, 100.0],
             wall_porosity: 0.8,
             wall_height: 0.2,
@@ -121,6 +130,7 @@ impl StudyConfig for Config {
             ("jet_speed", self.jet_speed),
             ("jet_time", self.jet_time),
             ("pressure_tolerance", self.pressure_tolerance),
+            ("permeability", self.permeability),
         ])?;
         for (name, v) in [
             ("porosity", self.porosity),
@@ -201,6 +211,8 @@ fn porous_box(
         drag,
         adhesion: 0.0,
         adhesion_falloff: 0.0,
+        permeability: None,
+        capillary_rise: None,
         saturated,
     }
 }
@@ -266,6 +278,25 @@ struct DarcyRow {
     expected: Real,
 }
 
+/// Runs the draining column as `case` and returns the mean interstitial speed of its interior.
+fn column_speed<const D: usize>(
+    study: &mut Study,
+    c: &Config,
+    case: &str,
+    scene: &Scene,
+) -> Option<Real> {
+    let (bottom, top) = (c.column_height, 2.0 * c.column_height);
+    let h = 4.0 * scene.particle_radius;
+    let mut probe = ColumnProbe {
+        lo: bottom + 2.0 * h,
+        hi: top - 2.0 * h,
+        from: c.measure_from,
+        speeds: Vec::new(),
+    };
+    study.simulate::<D>(case, scene, &mut [&mut probe])?;
+    Some(probe.speeds.iter().sum::<Real>() / probe.speeds.len().max(1) as Real)
+}
+
 fn darcy_run<const D: usize>(
     study: &mut Study,
     c: &Config,
@@ -273,16 +304,9 @@ fn darcy_run<const D: usize>(
     dt: Real,
 ) -> Option<DarcyRow> {
     let case = format!("darcy_mu{drag}_dt{}ms", dt * 1e3);
-    let (scene, bottom, top) = column_scene(c, drag, dt);
+    let (scene, _, _) = column_scene(c, drag, dt);
     let h = 4.0 * c.particle_radius;
-    let mut probe = ColumnProbe {
-        lo: bottom + 2.0 * h,
-        hi: top - 2.0 * h,
-        from: c.measure_from,
-        speeds: Vec::new(),
-    };
-    study.simulate::<D>(&case, &scene, &mut [&mut probe])?;
-    let speed = probe.speeds.iter().sum::<Real>() / probe.speeds.len().max(1) as Real;
+    let speed = column_speed::<D>(study, c, &case, &scene)?;
     let expected = c.porosity * 1000.0 * 9.81 / (darcy_coefficient(D, h) * drag);
     Some(DarcyRow {
         drag,
@@ -367,6 +391,66 @@ fn darcy<const D: usize>(study: &mut Study, c: &Config) {
             Column::new("speed".into(), col(|r| r.speed)),
             Column::new("expected_speed".into(), col(|r| r.expected)),
             Column::new("speed_times_drag".into(), col(|r| r.speed * r.drag)),
+        ],
+    );
+}
+
+/// (c) Physical parameters: the column with `permeability` instead of `μ_por`, at `particle_radius` and at half of
+/// it, against the raw `μ_por` (the smallest of `drag_viscosities`) at the same two radii. (The middle one, 10 Pa·s,
+/// blew up at r/2 = 2.5 mm in step 5 of the saturated start, at 64 m/s: `C_d μ_por` is four times larger there; a
+/// stability finding recorded for the stability study.)
+fn resolution<const D: usize>(study: &mut Study, c: &Config) {
+    let mid = c.drag_viscosities[0];
+    let half = Config {
+        particle_radius: 0.5 * c.particle_radius,
+        ..c.clone()
+    };
+    // Per radius: (radius, raw speed, permeability speed); NaN where a run did not finish.
+    let mut radius = Vec::new();
+    let mut raw_speed = Vec::new();
+    let mut physical_speed = Vec::new();
+    for (label, cfg) in [("r", c), ("r_half", &half)] {
+        let (raw, _, _) = column_scene(cfg, mid, cfg.dt);
+        let (mut physical, _, _) = column_scene(cfg, 0.0, cfg.dt);
+        physical.porous_bodies[0].permeability = Some(c.permeability);
+        let nan = Real::NAN;
+        radius.push(cfg.particle_radius);
+        raw_speed.push(
+            column_speed::<D>(study, cfg, &format!("raw_mu{mid}_{label}"), &raw).unwrap_or(nan),
+        );
+        physical_speed.push(
+            column_speed::<D>(study, cfg, &format!("permeability_{label}"), &physical)
+                .unwrap_or(nan),
+        );
+    }
+    let (physical, raw) = (
+        physical_speed[1] / physical_speed[0],
+        raw_speed[1] / raw_speed[0],
+    );
+    study.check_close(
+        "resolution",
+        "speed(r/2)/speed(r) with permeability",
+        physical,
+        1.0,
+        0.10,
+        "1",
+    );
+    // C_d ∝ 1/H²: at fixed μ_por the speed falls to a quarter when r halves.
+    study.check(
+        "resolution",
+        "speed(r/2)/speed(r) with raw mu_por (changes: |ratio - 1| > 0.1)",
+        raw,
+        0.25,
+        0.0,
+        "1",
+        (raw - 1.0).abs() > 0.10,
+    );
+    study.write_table(
+        "resolution.csv",
+        vec![
+            Column::new("particle_radius".into(), radius),
+            Column::new("raw_speed".into(), raw_speed),
+            Column::new("permeability_speed".into(), physical_speed),
         ],
     );
 }
@@ -591,9 +675,11 @@ fn main() {
     let (mut study, config) = Study::start::<Config>(STUDY);
     if config.dim == 2 {
         darcy::<2>(&mut study, &config);
+        resolution::<2>(&mut study, &config);
         wall::<2>(&mut study, &config);
     } else {
         darcy::<3>(&mut study, &config);
+        resolution::<3>(&mut study, &config);
         wall::<3>(&mut study, &config);
     }
     study.finish();

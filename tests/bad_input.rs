@@ -191,6 +191,29 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "porous_bodies[0].shape.polygon.extent",
         ),
         (
+            "drag_and_permeability",
+            body(", \"drag\": 5, \"permeability\": 1e-9"),
+            "porous_bodies[0].permeability",
+        ),
+        (
+            "negative_permeability",
+            body(", \"permeability\": -1e-9"),
+            "porous_bodies[0].permeability",
+        ),
+        (
+            "permeability_without_viscosity",
+            body(", \"permeability\": 1e-9").replace(
+                "\"end_time\": 0.01,",
+                "\"end_time\": 0.01, \"fluid\": {\"viscosity\": 0},",
+            ),
+            "fluid.viscosity",
+        ),
+        (
+            "adhesion_and_capillary_rise",
+            body(", \"adhesion\": 100, \"capillary_rise\": 0.05"),
+            "porous_bodies[0].capillary_rise",
+        ),
+        (
             "explicit_typo",
             body("").replace(
                 "\"boundaries\"",

@@ -19,6 +19,27 @@ use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
 use rayon::prelude::*;
 
+/// `M₂/d = ∫ z² W dV` of the cubic spline with support `support` (MODEL.md, capillary rise): `0.075 H²` in 3D,
+/// `0.079 H²` in 2D.
+pub fn kernel_second_moment(dim: usize, support: Real) -> Real {
+    let c = if dim == 2 { 0.079 } else { 0.075 };
+    c * support * support
+}
+
+/// The `α₀` that lifts the wet region `rise` metres above the outer water level: inverts MODEL.md's
+/// `Z* ≈ α₀ M₂ / (d ρ_f⁰ g V_f)`, so `α₀ = Z* ρ_f⁰ g V_f d / M₂`. At fixed `α₀` the rise scales like `1/s` (the
+/// spacing plays the pore radius); a given `Z*` gives an `α₀` that follows the resolution instead.
+pub fn adhesion_for_rise(
+    dim: usize,
+    support: Real,
+    fluid_volume: Real,
+    rest_density: Real,
+    gravity: Real,
+    rise: Real,
+) -> Real {
+    rise * rest_density * gravity * fluid_volume / kernel_second_moment(dim, support)
+}
+
 /// The adhesion term of one step.
 pub struct Capillary<'a, const D: usize> {
     neighbors: &'a NeighborList<D>,

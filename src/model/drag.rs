@@ -28,6 +28,20 @@ pub fn darcy_coefficient(dim: usize, support: Real) -> Real {
     c / (support * support)
 }
 
+/// The `μ_por` that makes the model's seepage follow Darcy's law for an intrinsic permeability `k` (m²) and fluid
+/// viscosity `μ` (Pa·s) at kernel support `support`: Darcy's interstitial velocity `k (ρ g − ∇p)/(φ μ)` equals the
+/// model's `φ (ρ g − ∇p)/(C_d μ_por)` (MODEL.md, Darcy drag) for `μ_por = φ² μ / (C_d k)`. Since `C_d ∝ 1/H²`, the
+/// same `k` gives a `μ_por` that scales with `H²`: the seepage speed no longer depends on the particle size.
+pub fn drag_for_permeability(
+    dim: usize,
+    support: Real,
+    porosity: Real,
+    viscosity: Real,
+    permeability: Real,
+) -> Real {
+    porosity * porosity * viscosity / (darcy_coefficient(dim, support) * permeability)
+}
+
 /// The drag term of one step, from the fluid–solid neighbour lists (kernel cache filled).
 pub struct Drag<'a, const D: usize> {
     neighbors: &'a NeighborList<D>,

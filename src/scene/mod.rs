@@ -316,6 +316,14 @@ pub struct PorousBody {
     /// Start with the pores full of fluid at rest density (the pore fluid is sampled with the body).
     #[serde(default)]
     pub saturated: bool,
+    /// Intrinsic permeability `k` in m², instead of `drag`: the solver picks the `μ_por` that gives Darcy's
+    /// seepage for this `k` and the fluid's viscosity at the scene's resolution (`model::drag::drag_for_permeability`).
+    #[serde(default)]
+    pub permeability: Option<Real>,
+    /// Capillary rise `Z*` in metres above the outer water level, instead of `adhesion`: the solver picks the `α₀`
+    /// that gives it at the scene's resolution (`model::capillary::adhesion_for_rise`).
+    #[serde(default)]
+    pub capillary_rise: Option<Real>,
 }
 
 /// The treatment of the coupling forces (MODEL.md Sec. 3.3, Fig. 5).

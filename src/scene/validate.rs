@@ -346,6 +346,36 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             1.0,
             "in [0, 1]",
         )?;
+        if let Some(k) = b.permeability {
+            positive(&format!("{field}.permeability"), k)?;
+            if b.drag != 0.0 {
+                return Err(SceneError::invalid(
+                    format!("{field}.permeability"),
+                    "give either `drag` (μ_por) or `permeability`, not both",
+                ));
+            }
+            if s.fluid.viscosity <= 0.0 {
+                return Err(SceneError::invalid(
+                    format!("{field}.permeability"),
+                    "needs `fluid.viscosity` > 0 (Darcy's law divides by it)",
+                ));
+            }
+        }
+        if let Some(z) = b.capillary_rise {
+            in_range(
+                &format!("{field}.capillary_rise"),
+                z,
+                0.0,
+                1e3,
+                "in [0, 1000] m",
+            )?;
+            if b.adhesion != 0.0 {
+                return Err(SceneError::invalid(
+                    format!("{field}.capillary_rise"),
+                    "give either `adhesion` (α₀) or `capillary_rise`, not both",
+                ));
+            }
+        }
         shape(&format!("{field}.shape"), &b.shape, dim, spacing)?;
         let (lo, hi) = b.shape.bounds(dim);
         particle_estimate += (0..dim)

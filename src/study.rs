@@ -39,6 +39,18 @@ pub fn require_positive(fields: &[(&str, Real)]) -> Result<(), String> {
     }
 }
 
+/// Checks that every `(name, value)` is a porosity-like fraction in `(0, 1)`, naming the first config field that is
+/// not.
+pub fn require_fraction(fields: &[(&str, Real)]) -> Result<(), String> {
+    match fields
+        .iter()
+        .find(|(_, v)| !(v.is_finite() && *v > 0.0 && *v < 1.0))
+    {
+        Some((name, v)) => Err(format!("config field `{name}` must be in (0, 1) (got {v})")),
+        None => Ok(()),
+    }
+}
+
 /// Command-line flags shared by every study.
 #[derive(Parser, Debug, Clone)]
 pub struct StudyArgs {

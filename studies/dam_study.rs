@@ -42,7 +42,7 @@ use porous_sph::scene::{
     Scene, Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
+use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -142,7 +142,6 @@ impl StudyConfig for Config {
             ("upstream_slope", self.upstream_slope),
             ("downstream_slope", self.downstream_slope),
             ("water_level", self.water_level),
-            ("porosity", self.porosity),
             ("porous_viscosity", self.porous_viscosity),
             ("solid_density", self.solid_density),
             ("reservoir_length", self.reservoir_length),
@@ -159,12 +158,7 @@ impl StudyConfig for Config {
         if let Some(mu) = self.second_porous_viscosity {
             require_positive(&[("second_porous_viscosity", mu)])?;
         }
-        if self.porosity >= 1.0 {
-            return Err(format!(
-                "config field `porosity` must be < 1 (got {})",
-                self.porosity
-            ));
-        }
+        require_fraction(&[("porosity", self.porosity)])?;
         if self.water_level >= self.dam_height {
             return Err(format!(
                 "config field `water_level` must be below `dam_height` = {} (got {}): the dam must not overflow",

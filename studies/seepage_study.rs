@@ -33,7 +33,7 @@ use porous_sph::scene::{
     Scene, Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
+use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "seepage_study";
@@ -119,8 +119,6 @@ impl StudyConfig for Config {
         require_dim(self.dim)?;
         require_positive(&[
             ("particle_radius", self.particle_radius),
-            ("porosity", self.porosity),
-            ("wall_porosity", self.wall_porosity),
             ("wall_height", self.wall_height),
             ("channel_width", self.channel_width),
             ("column_height", self.column_height),
@@ -132,14 +130,10 @@ impl StudyConfig for Config {
             ("pressure_tolerance", self.pressure_tolerance),
             ("permeability", self.permeability),
         ])?;
-        for (name, v) in [
+        require_fraction(&[
             ("porosity", self.porosity),
             ("wall_porosity", self.wall_porosity),
-        ] {
-            if v >= 1.0 {
-                return Err(format!("config field `{name}` must be < 1 (got {v})"));
-            }
-        }
+        ])?;
         if self.measure_from >= self.drain_time {
             return Err("config field `measure_from` must be less than `drain_time`".into());
         }

@@ -26,7 +26,7 @@ use porous_sph::scene::{
     Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
+use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -142,14 +142,8 @@ impl StudyConfig for Config {
             require_positive(&[
                 (&format!("spheres[{k}].solid_density"), s.solid_density),
                 (&format!("spheres[{k}].radius"), s.radius),
-                (&format!("spheres[{k}].porosity"), s.porosity),
             ])?;
-            if s.porosity >= 1.0 {
-                return Err(format!(
-                    "config field `spheres[{k}].porosity` must be < 1 (got {})",
-                    s.porosity
-                ));
-            }
+            require_fraction(&[(&format!("spheres[{k}].porosity"), s.porosity)])?;
             if 2.0 * s.radius >= self.water_depth
                 || (self.dim == 3 && 2.0 * s.radius >= self.tank_width)
             {

@@ -1,0 +1,474 @@
+//! `capillary_study` (the paper's Figs. 4, 6, 11): capillary rise in a fixed porous block standing in shallow water.
+//!
+//! A fixed porous block (`porosity`, `block_width` × `block_height`, drag `porous_viscosity`) stands on the floor of
+//! a 2D tank between two pools of depth `water_level`, and starts dry. For each adhesion `α₀` of `adhesions` and
+//! fall-off `β_cap` of `falloffs` (α₀ = 0 once) the run goes on until the wet height changed by less than
+//! `settle_spacings` (0.25) particle spacings over the last second (or `max_time`). Measured in the block's interior (2H away from its sides), per
+//! lattice row of solid particles: the **wet height** (going up from the floor, where the rows' mean saturation,
+//! Eq. 12, first falls to 0.1, interpolated between row centres), the **saturated height** (the same for 0.9) and
+//! the **outer water level** (mean top fluid particle plus r over the pools, 2H away from the block and the walls).
+//!
+//! The model's prediction (MODEL.md): the wet region climbs `Z* ≈ α₀ M₂/(d ρ g V_f)` above the outer level, linear
+//! in α₀ and independent of β_cap; the saturated zone reaches about `(1 − β_cap) Z*`.
+//!
+//! Checks: with α₀ = 0 the wet height stays within 2H of the outer level; for each β_cap the rise above the level
+//! grows strictly with α₀, linearly (R² ≥ 0.95 over the α₀ whose wet region stays below the block's top) with a
+//! slope within ±50 % of `Z*/α₀`; for each α₀ > 0 the final wet height does not depend on β_cap (within 10 %) and
+//! the saturated height is higher for the smaller β_cap. Writes `rise.csv`
+//! (`adhesion,falloff,water_level,wet_height,saturated_height,predicted_rise`) and the report; the recording logs the
+//! wet and saturated heights over time (`front/wet_height`, `front/saturated_height`).
+
+use polars::prelude::Column;
+use porous_sph::kernel::CubicSpline;
+use porous_sph::math::Real;
+use porous_sph::model::capillary::kernel_second_moment;
+use porous_sph::run::Observer;
+use porous_sph::scene::{
+    lattice_volume, Boundary, BoxShape, FluidBlock, FluidMaterial, PorousBody,
+    PressureSolverSettings, Scene, Shape, TankShape, TimeStep,
+};
+use porous_sph::solver::{Simulation, StepStats};
+use porous_sph::study::{require_fraction, require_positive, Study, StudyConfig};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+const RHO_F: Real = 1000.0;
+const G: Real = 9.81;
+
+#[derive(Serialize, Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct Config {
+    /// Particle radius in metres (the study is 2D).
+    particle_radius: Real,
+    /// Adhesions α₀ (Eq. 13) to sweep, N/m.
+    adhesions: Vec<Real>,
+    /// Fall-offs β_cap (Eq. 13) to sweep, in [0, 1].
+    falloffs: Vec<Real>,
+    /// Depth of the two pools in metres.
+    water_level: Real,
+    /// Block height in metres.
+    block_height: Real,
+    /// Block width in metres.
+    block_width: Real,
+    /// Width of each pool in metres.
+    pool_width: Real,
+    /// Porosity of the block.
+    porosity: Real,
+    /// Drag viscosity μ_por of the block, Pa·s.
+    porous_viscosity: Real,
+    /// Fluid viscosity, Pa·s.
+    viscosity: Real,
+    /// Simulated seconds after which a run stops even if the front still moves.
+    max_time: Real,
+    /// A run ends when the wet height moved less than this many particle spacings in the last second (the issue
+    /// asks for at most 1; a quarter lets the slow final creep finish).
+    settle_spacings: Real,
+    /// Simulated seconds between samples of the front.
+    sample_interval: Real,
+    /// Pressure solver tolerance.
+    pressure_tolerance: Real,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            particle_radius: 0.00125,
+            adhesions: vec![0.0, 250.0, 500.0, 1000.0],
+            falloffs: vec![0.5, 1.0],
+            water_level: 0.04,
+            block_height: 0.15,
+            block_width: 0.1,
+            pool_width: 0.1,
+            porosity: 0.6,
+            porous_viscosity: 0.2,
+            viscosity: 0.01,
+            max_time: 10.0,
+            settle_spacings: 0.25,
+            sample_interval: 0.1,
+            pressure_tolerance: 5e-4,
+        }
+    }
+}
+
+impl StudyConfig for Config {
+    fn quick() -> Self {
+        Self {
+            particle_radius: 0.0025,
+            ..Self::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        require_positive(&[
+            ("particle_radius", self.particle_radius),
+            ("water_level", self.water_level),
+            ("block_height", self.block_height),
+            ("block_width", self.block_width),
+            ("pool_width", self.pool_width),
+            ("porous_viscosity", self.porous_viscosity),
+            ("max_time", self.max_time),
+            ("settle_spacings", self.settle_spacings),
+            ("sample_interval", self.sample_interval),
+            ("pressure_tolerance", self.pressure_tolerance),
+        ])?;
+        require_fraction(&[("porosity", self.porosity)])?;
+        if self.water_level >= self.block_height {
+            return Err("config field `water_level` must be below `block_height`".into());
+        }
+        if self.adhesions.len() < 3 || self.adhesions.iter().any(|a| !(a.is_finite() && *a >= 0.0))
+        {
+            return Err(
+                "config field `adhesions` needs at least three values >= 0 (0 among them)".into(),
+            );
+        }
+        if !self.adhesions.contains(&0.0) {
+            return Err("config field `adhesions` must contain 0 (the reference run)".into());
+        }
+        if self.falloffs.len() < 2 || self.falloffs.iter().any(|b| !(0.0..=1.0).contains(b)) {
+            return Err("config field `falloffs` needs at least two values in [0, 1]".into());
+        }
+        if self.viscosity < 0.0 {
+            return Err("config field `viscosity` must be >= 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// x range of the block.
+fn block(c: &Config) -> (Real, Real) {
+    (c.pool_width, c.pool_width + c.block_width)
+}
+
+fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
+    let (b0, b1) = block(c);
+    let length = b1 + c.pool_width;
+    Scene {
+        dim: 2,
+        particle_radius: c.particle_radius,
+        gravity: None,
+        end_time: c.max_time,
+        time_step: TimeStep::Fixed(1e-3),
+        fluid: FluidMaterial {
+            rest_density: RHO_F,
+            viscosity: c.viscosity,
+        },
+        pressure_solver: PressureSolverSettings {
+            tolerance: c.pressure_tolerance,
+            max_iterations: 200,
+            ..Default::default()
+        },
+        velocity_solver: Default::default(),
+        fluid_blocks: vec![
+            FluidBlock {
+                min: vec![0.0, 0.0],
+                max: vec![b0, c.water_level],
+                velocity: None,
+            },
+            FluidBlock {
+                min: vec![b1, 0.0],
+                max: vec![length, c.water_level],
+                velocity: None,
+            },
+        ],
+        boundaries: vec![Boundary::Tank(TankShape {
+            min: vec![0.0, 0.0],
+            max: vec![length, c.block_height + 0.05],
+            open_top: true,
+        })],
+        porous_bodies: vec![PorousBody {
+            shape: Shape::Box(BoxShape {
+                min: vec![b0, 0.0],
+                max: vec![b1, c.block_height],
+            }),
+            porosity: c.porosity,
+            solid_density: 1500.0,
+            kind: Default::default(),
+            drag: c.porous_viscosity,
+            adhesion,
+            adhesion_falloff: falloff,
+            saturated: false,
+            permeability: None,
+            capillary_rise: None,
+        }],
+        coupling: Default::default(),
+        inflows: Vec::new(),
+        drains: Vec::new(),
+        stability: Default::default(),
+        output: Default::default(),
+    }
+}
+
+/// The front now: (wet height, saturated height, outer water level).
+fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
+    let (b0, b1) = block(c);
+    let h = 4.0 * c.particle_radius;
+    let s = 2.0 * c.particle_radius;
+    let rows = (c.block_height / s).ceil() as usize + 1;
+    let (mut sum, mut count) = (vec![0.0; rows], vec![0u32; rows]);
+    let solid = sim.solid();
+    for (x, &sat) in solid.position.iter().zip(&solid.saturation) {
+        if x[0] > b0 + 2.0 * h && x[0] < b1 - 2.0 * h {
+            let j = ((x[1] - 0.5 * s) / s).round().max(0.0) as usize;
+            if j < rows {
+                sum[j] += sat;
+                count[j] += 1;
+            }
+        }
+    }
+    // Where the row-mean saturation, going up from the floor, first falls to `threshold` (interpolated between
+    // the row centres); the block's top if it never does, 0 if the lowest row is below it.
+    let mean = |j: usize| sum[j] / count[j].max(1) as Real;
+    let top = |threshold: Real| {
+        let centre = |j: usize| (j as Real + 0.5) * s;
+        match (0..rows).find(|&j| count[j] == 0 || mean(j) <= threshold) {
+            Some(0) => 0.0,
+            Some(j) if count[j] > 0 => {
+                let (a, b) = (mean(j - 1), mean(j));
+                centre(j - 1) + (a - threshold) / (a - b) * s
+            }
+            Some(j) => centre(j - 1) + 0.5 * s,
+            None => c.block_height,
+        }
+    };
+    let length = b1 + c.pool_width;
+    let (mut tops, mut n) = (0.0, 0);
+    let w = 2.0 * s;
+    let mut columns: std::collections::BTreeMap<i64, Real> = Default::default();
+    for x in &sim.fluid().position {
+        let in_pool = (x[0] > 2.0 * h && x[0] < b0 - 2.0 * h)
+            || (x[0] > b1 + 2.0 * h && x[0] < length - 2.0 * h);
+        if in_pool && x[1] < c.water_level + 4.0 * h {
+            let e = columns.entry((x[0] / w).floor() as i64).or_insert(0.0);
+            *e = e.max(x[1]);
+        }
+    }
+    for v in columns.values() {
+        tops += v;
+        n += 1;
+    }
+    let level = if n > 0 {
+        tops / n as Real + 0.5 * s
+    } else {
+        Real::NAN
+    };
+    (top(0.1), top(0.9), level)
+}
+
+/// Samples the front, logs it, and stops the run once the wet height moved less than one spacing in a second.
+struct FrontProbe<'a> {
+    config: &'a Config,
+    next: Real,
+    history: Vec<(Real, Real, Real, Real)>,
+    stop: &'a AtomicBool,
+}
+
+impl Observer<2> for FrontProbe<'_> {
+    fn observe(&mut self, sim: &Simulation<2>, stats: &StepStats) -> anyhow::Result<()> {
+        if stats.time + 1e-12 < self.next {
+            return Ok(());
+        }
+        self.next += self.config.sample_interval;
+        let (wet, saturated, level) = front(sim, self.config);
+        self.history.push((stats.time, wet, saturated, level));
+        let window = (1.0 / self.config.sample_interval).round() as usize;
+        if self.history.len() > window && stats.time > 1.0 {
+            let then = self.history[self.history.len() - 1 - window].1;
+            let spacing = 2.0 * self.config.particle_radius;
+            if (wet - then).abs() < self.config.settle_spacings * spacing {
+                self.stop.store(true, Ordering::Relaxed);
+            }
+        }
+        Ok(())
+    }
+}
+
+struct Rise {
+    adhesion: Real,
+    falloff: Real,
+    level: Real,
+    wet: Real,
+    saturated: Real,
+    predicted: Real,
+}
+
+fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Option<Rise> {
+    let case = format!("a{adhesion}_b{falloff}");
+    let stop = AtomicBool::new(false);
+    let mut probe = FrontProbe {
+        config: c,
+        next: c.sample_interval,
+        history: Vec::new(),
+        stop: &stop,
+    };
+    let scene = scene(c, adhesion, falloff);
+    if let Err(e) = study.try_simulate_until::<2>(&case, &scene, &mut [&mut probe], Some(&stop)) {
+        study.record_unstable(&case, &e);
+        return None;
+    }
+    for &(t, wet, saturated, _) in &probe.history {
+        let _ = study.recorder.log_scalar("front/wet_height", t, 0, wet);
+        let _ = study
+            .recorder
+            .log_scalar("front/saturated_height", t, 0, saturated);
+    }
+    let &(t, wet, saturated, level) = probe.history.last()?;
+    println!("capillary_study: case {case}: wet {wet:.4} m, saturated {saturated:.4} m, level {level:.4} m at {t:.2} s");
+    let h = 4.0 * c.particle_radius;
+    let v_f = lattice_volume(
+        &CubicSpline::<2>::for_particle_radius(c.particle_radius),
+        c.particle_radius,
+    );
+    let predicted = adhesion * kernel_second_moment(2, h) / (RHO_F * G * v_f);
+    Some(Rise {
+        adhesion,
+        falloff,
+        level,
+        wet,
+        saturated,
+        predicted,
+    })
+}
+
+/// Least-squares line through `(x, y)`: slope and R².
+fn fit(points: &[(Real, Real)]) -> (Real, Real) {
+    let n = points.len() as Real;
+    let mx = points.iter().map(|p| p.0).sum::<Real>() / n;
+    let my = points.iter().map(|p| p.1).sum::<Real>() / n;
+    let sxx: Real = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: Real = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let syy: Real = points.iter().map(|p| (p.1 - my).powi(2)).sum();
+    let slope = sxy / sxx;
+    (
+        slope,
+        if syy > 0.0 {
+            sxy * sxy / (sxx * syy)
+        } else {
+            Real::NAN
+        },
+    )
+}
+
+fn main() {
+    let (mut study, c) = Study::start::<Config>("capillary_study");
+    let h = 4.0 * c.particle_radius;
+    let mut rises = Vec::new();
+    if let Some(r) = run_case(&mut study, &c, 0.0, c.falloffs[0]) {
+        study.check_at_most(
+            "a0",
+            "wet height above the water level without adhesion (m)",
+            r.wet - r.level,
+            2.0 * h,
+            "m",
+        );
+        rises.push(r);
+    }
+    let reference = rises.first().map(|r| r.wet - r.level);
+    for &beta in &c.falloffs {
+        let mut points: Vec<(Real, Real)> = reference.map(|z| vec![(0.0, z)]).unwrap_or_default();
+        for &alpha in c.adhesions.iter().filter(|a| **a > 0.0) {
+            if let Some(r) = run_case(&mut study, &c, alpha, beta) {
+                points.push((alpha, r.wet - r.level));
+                rises.push(r);
+            }
+        }
+        let case = format!("b{beta}");
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let strictly = points.windows(2).all(|w| w[1].1 > w[0].1);
+        study.check(
+            &case,
+            "rise grows strictly with adhesion (1 = yes)",
+            strictly as u8 as Real,
+            1.0,
+            0.0,
+            "bool",
+            strictly,
+        );
+        // The linear part: runs whose wet region stayed below the block's top by H.
+        let below: Vec<(Real, Real)> = points
+            .iter()
+            .copied()
+            .filter(|p| p.1 < c.block_height - c.water_level - h)
+            .collect();
+        if below.len() >= 3 {
+            let (slope, r2) = fit(&below);
+            let v_f = lattice_volume(
+                &CubicSpline::<2>::for_particle_radius(c.particle_radius),
+                c.particle_radius,
+            );
+            let predicted = kernel_second_moment(2, h) / (RHO_F * G * v_f);
+            study.check(
+                &case,
+                "R^2 of rise against adhesion",
+                r2,
+                1.0,
+                0.05,
+                "1",
+                r2 >= 0.95,
+            );
+            study.check_close(
+                &case,
+                "slope of rise / predicted Z*/alpha0",
+                slope / predicted,
+                1.0,
+                0.5,
+                "1",
+            );
+        } else {
+            study.check(
+                &case,
+                "runs below the block top for the linear fit",
+                below.len() as Real,
+                3.0,
+                0.0,
+                "1",
+                false,
+            );
+        }
+    }
+    // β_cap: the wet height does not depend on it; the saturated height rises as it falls.
+    for &alpha in c.adhesions.iter().filter(|a| **a > 0.0) {
+        let by_beta: Vec<&Rise> = rises.iter().filter(|r| r.adhesion == alpha).collect();
+        if by_beta.len() < 2 {
+            continue;
+        }
+        let case = format!("a{alpha}");
+        let wet: Vec<Real> = by_beta.iter().map(|r| r.wet).collect();
+        let (lo, hi) = wet
+            .iter()
+            .fold((Real::INFINITY, 0.0 as Real), |(a, b), &w| {
+                (a.min(w), b.max(w))
+            });
+        study.check_at_most(
+            &case,
+            "wet height spread over falloffs (max/min - 1)",
+            hi / lo - 1.0,
+            0.10,
+            "1",
+        );
+        let mut sorted = by_beta.clone();
+        sorted.sort_by(|a, b| a.falloff.total_cmp(&b.falloff));
+        let falls = sorted.windows(2).all(|w| w[0].saturated > w[1].saturated);
+        study.check(
+            &case,
+            "saturated height higher for smaller falloff (1 = yes)",
+            falls as u8 as Real,
+            1.0,
+            0.0,
+            "bool",
+            falls,
+        );
+    }
+    let col = |f: fn(&Rise) -> Real| rises.iter().map(f).collect::<Vec<Real>>();
+    study.write_table(
+        "rise.csv",
+        vec![
+            Column::new("adhesion".into(), col(|r| r.adhesion)),
+            Column::new("falloff".into(), col(|r| r.falloff)),
+            Column::new("water_level".into(), col(|r| r.level)),
+            Column::new("wet_height".into(), col(|r| r.wet)),
+            Column::new("saturated_height".into(), col(|r| r.saturated)),
+            Column::new("predicted_rise".into(), col(|r| r.predicted)),
+        ],
+    );
+    study.finish();
+}

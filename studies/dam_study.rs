@@ -316,12 +316,61 @@ struct Window {
     line_change: Real,
 }
 
-/// Samples the phreatic line and the discharge, closes windows and stops the run once it is steady.
-struct DamProbe<'a> {
+/// The dam, its Casagrande line and the 2r-wide x bins the line is measured in.
+#[derive(Clone, Copy, Debug)]
+struct Geometry {
     dam: Dam,
     casagrande: Casagrande,
     spacing: Real,
     bins: usize,
+}
+
+impl Geometry {
+    fn new(c: &Config) -> Self {
+        let dam = Dam::new(c);
+        let spacing = 2.0 * c.particle_radius;
+        Self {
+            dam,
+            casagrande: Casagrande::new(
+                c.dam_height,
+                c.crest_width,
+                c.upstream_slope,
+                c.downstream_slope,
+                c.water_level,
+            ),
+            spacing,
+            bins: (dam.toe / spacing).ceil() as usize,
+        }
+    }
+
+    fn bin_x(&self, b: usize) -> Real {
+        (b as Real + 0.5) * self.spacing
+    }
+
+    /// `(bin, x)` of the bins inside the core.
+    fn core_bins(&self) -> Vec<(usize, Real)> {
+        let (c0, c1) = self.casagrande.core();
+        (0..self.bins)
+            .map(|b| (b, self.bin_x(b)))
+            .filter(|&(_, x)| x >= c0 && x <= c1)
+            .collect()
+    }
+
+    /// The expected saturated region's top: the upstream face below B, Casagrande's line from B to the exit, the
+    /// downstream face below the exit.
+    fn expected_height(&self, x: Real) -> Real {
+        let c = &self.casagrande;
+        if x < c.x_b || x > c.exit().0 {
+            self.dam.surface(x)
+        } else {
+            c.line(x).unwrap_or(Real::NAN)
+        }
+    }
+}
+
+/// Samples the phreatic line and the discharge, closes windows and stops the run once it is steady.
+struct DamProbe<'a> {
+    geometry: Geometry,
     rows: usize,
     /// x of the discharge section and its half width.
     section: (Real, Real),
@@ -347,23 +396,12 @@ struct DamProbe<'a> {
 
 impl<'a> DamProbe<'a> {
     fn new(c: &Config, stop: &'a AtomicBool) -> Self {
-        let dam = Dam::new(c);
-        let casagrande = Casagrande::new(
-            c.dam_height,
-            c.crest_width,
-            c.upstream_slope,
-            c.downstream_slope,
-            c.water_level,
-        );
-        let spacing = 2.0 * c.particle_radius;
-        let bins = (dam.toe / spacing).ceil() as usize;
-        let (c0, c1) = casagrande.core();
+        let geometry = Geometry::new(c);
+        let bins = geometry.bins;
+        let (c0, c1) = geometry.casagrande.core();
         Self {
-            dam,
-            casagrande,
-            spacing,
-            bins,
-            rows: (c.dam_height / spacing).ceil() as usize + 2,
+            geometry,
+            rows: (c.dam_height / geometry.spacing).ceil() as usize + 2,
             section: (0.5 * (c0 + c1), 2.0 * c.particle_radius),
             width: if c.dim == 3 { c.depth } else { 1.0 },
             sample_interval: c.sample_interval,
@@ -385,20 +423,16 @@ impl<'a> DamProbe<'a> {
         }
     }
 
-    fn bin_x(&self, b: usize) -> Real {
-        (b as Real + 0.5) * self.spacing
-    }
-
     /// The phreatic line now: per bin the measured height (NaN where the bin is dry).
     fn sample_line<const D: usize>(&self, sim: &Simulation<D>) -> Vec<Real> {
         let s = sim.solid();
-        let (nb, nr) = (self.bins, self.rows);
+        let (nb, nr) = (self.geometry.bins, self.rows);
         let mut sum = vec![0.0; nb * nr];
         let mut count = vec![0u32; nb * nr];
-        let r = 0.5 * self.spacing;
+        let r = 0.5 * self.geometry.spacing;
         for (x, &sat) in s.position.iter().zip(&s.saturation) {
-            let b = (x[0] / self.spacing).floor();
-            let j = ((x[D - 1] - r) / self.spacing).round();
+            let b = (x[0] / self.geometry.spacing).floor();
+            let j = ((x[D - 1] - r) / self.geometry.spacing).round();
             if b >= 0.0 && (b as usize) < nb && j >= 0.0 && (j as usize) < nr {
                 let k = b as usize * nr + j as usize;
                 sum[k] += sat;
@@ -411,7 +445,7 @@ impl<'a> DamProbe<'a> {
                 .filter(|&j| count[b * nr + j] > 0)
                 .map(|j| {
                     (
-                        r + j as Real * self.spacing,
+                        r + j as Real * self.geometry.spacing,
                         sum[b * nr + j] / count[b * nr + j] as Real,
                     )
                 })
@@ -435,8 +469,8 @@ impl<'a> DamProbe<'a> {
     /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count). `None` while no
     /// water leaves the face.
     fn exit_height<const D: usize>(&self, sim: &Simulation<D>) -> Option<Real> {
-        let dam = &self.dam;
-        let r = 0.5 * self.spacing;
+        let dam = &self.geometry.dam;
+        let r = 0.5 * self.geometry.spacing;
         let norm = (1.0 + dam.downstream_slope * dam.downstream_slope).sqrt();
         let mut heights: Vec<Real> = sim
             .fluid()
@@ -481,7 +515,7 @@ impl<'a> DamProbe<'a> {
             Real::NAN
         };
         let line_change = self.windows.last().map_or(Real::INFINITY, |prev| {
-            core_rms(&self.core_bins(), &line, &prev.line) / self.dam.height
+            core_rms(&self.geometry.core_bins(), &line, &prev.line) / self.geometry.dam.height
         });
         let previous = self.windows.last().map(|w| (w.discharge, w.drained_rate));
         self.windows.push(Window {
@@ -509,15 +543,6 @@ impl<'a> DamProbe<'a> {
         self.discharge_count = 0;
         self.drained_at_start = drained;
         self.inflow_at_start = inflow;
-    }
-
-    /// `(bin, x)` of the bins inside the core.
-    fn core_bins(&self) -> Vec<(usize, Real)> {
-        let (c0, c1) = self.casagrande.core();
-        (0..self.bins)
-            .map(|b| (b, self.bin_x(b)))
-            .filter(|&(_, x)| x >= c0 && x <= c1)
-            .collect()
     }
 }
 
@@ -583,14 +608,10 @@ fn run_dam<const D: usize>(
     let stop = AtomicBool::new(false);
     let mut probe = DamProbe::new(c, &stop);
     let scene = scene(c, porous_viscosity);
-    let (x_exit, _) = probe.casagrande.exit();
     let expected: Vec<[Real; 2]> = (0..=200)
         .map(|k| {
-            let x = probe.dam.toe * k as Real / 200.0;
-            [
-                x,
-                casagrande_height(&probe.casagrande, &probe.dam, x_exit, x),
-            ]
+            let x = probe.geometry.dam.toe * k as Real / 200.0;
+            [x, probe.geometry.expected_height(x)]
         })
         .collect();
     study.recorder.set_case(&case, 1.0 / 30.0);
@@ -626,7 +647,7 @@ fn run_dam<const D: usize>(
             .iter()
             .enumerate()
             .filter(|(_, y)| y.is_finite())
-            .map(|(b, &y)| [probe.bin_x(b), y])
+            .map(|(b, &y)| [probe.geometry.bin_x(b), y])
             .collect();
         let _ = study
             .recorder
@@ -643,27 +664,14 @@ fn run_dam<const D: usize>(
     })
 }
 
-/// The expected saturated region's top: the upstream face below B, Casagrande's line from B to the exit, the
-/// downstream face below the exit.
-fn casagrande_height(c: &Casagrande, dam: &Dam, x_exit: Real, x: Real) -> Real {
-    if x < c.x_b || x > x_exit {
-        dam.surface(x)
-    } else {
-        c.line(x).unwrap_or(Real::NAN)
-    }
-}
-
 fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
     let h = c.dam_height;
     let Some(main) = run_dam::<D>(study, c, c.porous_viscosity) else {
         return;
     };
-    let never = AtomicBool::new(false);
-    let probe_geometry = DamProbe::new(c, &never);
-    let cas = probe_geometry.casagrande;
-    let dam = probe_geometry.dam;
-    let (x_exit, y_exit) = cas.exit();
-    let core = probe_geometry.core_bins();
+    let geometry = Geometry::new(c);
+    let (_, y_exit) = geometry.casagrande.exit();
+    let core = geometry.core_bins();
     let mut by_mu = Vec::new();
     let second = c
         .second_porous_viscosity
@@ -687,8 +695,8 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
         let Some(last) = last else {
             continue;
         };
-        let expected: Vec<Real> = (0..probe_geometry.bins)
-            .map(|b| casagrande_height(&cas, &dam, x_exit, probe_geometry.bin_x(b)))
+        let expected: Vec<Real> = (0..geometry.bins)
+            .map(|b| geometry.expected_height(geometry.bin_x(b)))
             .collect();
         let rms = core_rms(&core, &last.line, &expected);
         let max = core
@@ -735,9 +743,7 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
             "1",
         );
         if by_mu.is_empty() {
-            let x: Vec<Real> = (0..probe_geometry.bins)
-                .map(|b| probe_geometry.bin_x(b))
-                .collect();
+            let x: Vec<Real> = (0..geometry.bins).map(|b| geometry.bin_x(b)).collect();
             study.write_table(
                 "phreatic_line.csv",
                 vec![
@@ -762,7 +768,7 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
         }
     }
     // Casagrande's discharge per width k y₀, with the model's hydraulic conductivity k = φ u_∞ (MODEL.md, Darcy).
-    let y0 = cas.y0;
+    let y0 = geometry.casagrande.y0;
     let darcy = |mu: Real| {
         let k = c.porosity * c.porosity * 1000.0 * 9.81
             / (darcy_coefficient(D, 4.0 * c.particle_radius) * mu);

@@ -272,7 +272,8 @@ impl<const D: usize> Simulation<D> {
         let top = max_along(&sample.position, D - 1) + r;
         let g = gravity.norm();
         // Fluid volume 1/Σ_lattice W, so that the sampled blocks start at rest density (scene::sampling docs).
-        let mass = rest_density * scene::lattice_volume(&kernel, r);
+        let v_f = scene::lattice_volume(&kernel, r);
+        let mass = rest_density * v_f;
         let mut fluid = FluidParticles::default();
         for (k, (x, v)) in sample.position.iter().zip(&sample.velocity).enumerate() {
             let depth = if gravity[D - 1] < 0.0 {
@@ -314,7 +315,7 @@ impl<const D: usize> Simulation<D> {
 
         // Porous solids: sampled on the fluid lattice with volumes V_f (Σ_l V_l W_kl = 1 inside a body).
         let solid_sample = scene::sample_solids::<D>(scene);
-        let v_s = scene::lattice_volume(&kernel, r);
+        let v_s = v_f;
         let mut bodies: Vec<Body> = scene
             .porous_bodies
             .iter()
@@ -333,14 +334,9 @@ impl<const D: usize> Simulation<D> {
                     None => b.drag,
                 },
                 adhesion: match b.capillary_rise {
-                    Some(z) => capillary::adhesion_for_rise(
-                        D,
-                        kernel.support(),
-                        scene::lattice_volume(&kernel, r),
-                        rest_density,
-                        g,
-                        z,
-                    ),
+                    Some(z) => {
+                        capillary::adhesion_for_rise(D, kernel.support(), v_f, rest_density, g, z)
+                    }
                     None => b.adhesion,
                 },
                 adhesion_falloff: b.adhesion_falloff,
@@ -470,7 +466,7 @@ impl<const D: usize> Simulation<D> {
             skeleton_volume,
             solid_saturated: Vec::new(),
             phase_density: Vec::new(),
-            sources: Sources::new(scene),
+            sources: Sources::new(scene, mass),
             next_fluid_id: sample.position.len() as u32,
             time: 0.0,
             step: 0,
@@ -1075,11 +1071,9 @@ impl<const D: usize> Simulation<D> {
             self.move_rigid_bodies(dt);
         }
         if !self.sources.is_empty() {
-            let rho0 = self.settings.rest_density;
-            let mass = rho0 * scene::lattice_volume(&self.kernel, self.settings.particle_radius);
-            self.sources.drain(&mut self.fluid, rho0);
+            self.sources.drain(&mut self.fluid);
             self.sources
-                .refill(&mut self.fluid, mass, rho0, &mut self.next_fluid_id);
+                .refill(&mut self.fluid, &mut self.next_fluid_id);
         }
         self.step += 1;
         self.time += dt;

@@ -61,6 +61,9 @@ pub struct Sources<const D: usize> {
     inflows: Vec<InflowColumns<D>>,
     drains: Vec<(Vector<D>, Vector<D>)>,
     spacing: Real,
+    /// Mass and rest density of a new fluid particle.
+    mass: Real,
+    rest_density: Real,
     /// Fluid volume (at rest density) added by inflows so far.
     pub added_volume: Real,
     /// Fluid volume (at rest density) removed by drains so far.
@@ -72,8 +75,8 @@ fn corner<const D: usize>(v: &[Real]) -> Vector<D> {
 }
 
 impl<const D: usize> Sources<D> {
-    /// The open boundaries of a validated scene.
-    pub fn new(scene: &Scene) -> Self {
+    /// The open boundaries of a validated scene whose fluid particles have mass `mass`.
+    pub fn new(scene: &Scene, mass: Real) -> Self {
         let spacing = 2.0 * scene.particle_radius;
         let inflows = scene
             .inflows
@@ -102,6 +105,8 @@ impl<const D: usize> Sources<D> {
             inflows,
             drains,
             spacing,
+            mass,
+            rest_density: scene.fluid.rest_density,
             added_volume: 0.0,
             drained_volume: 0.0,
         }
@@ -113,7 +118,7 @@ impl<const D: usize> Sources<D> {
     }
 
     /// Removes the fluid particles inside drains; returns how many were removed.
-    pub fn drain(&mut self, fluid: &mut FluidParticles<D>, rest_density: Real) -> usize {
+    pub fn drain(&mut self, fluid: &mut FluidParticles<D>) -> usize {
         if self.drains.is_empty() {
             return 0;
         }
@@ -127,7 +132,7 @@ impl<const D: usize> Sources<D> {
         if removed > 0 {
             let volume: Real = (0..fluid.len())
                 .filter(|&i| !keep[i])
-                .map(|i| fluid.mass[i] / rest_density)
+                .map(|i| fluid.mass[i] / self.rest_density)
                 .sum();
             self.drained_volume += volume;
             fluid.retain(&keep);
@@ -137,13 +142,8 @@ impl<const D: usize> Sources<D> {
 
     /// Tops up every inflow region (module docs); new particles get ids from `next_id` on. Returns how many were
     /// added.
-    pub fn refill(
-        &mut self,
-        fluid: &mut FluidParticles<D>,
-        mass: Real,
-        rest_density: Real,
-        next_id: &mut u32,
-    ) -> usize {
+    pub fn refill(&mut self, fluid: &mut FluidParticles<D>, next_id: &mut u32) -> usize {
+        let (mass, rest_density) = (self.mass, self.rest_density);
         let s = self.spacing;
         let r = 0.5 * s;
         let clearance2 = (CLEARANCE * s).powi(2);

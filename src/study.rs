@@ -39,6 +39,16 @@ pub fn require_positive(fields: &[(&str, Real)]) -> Result<(), String> {
     }
 }
 
+/// Checks that every `(name, value)` is a finite number ≥ 0, naming the first config field that is not.
+pub fn require_non_negative(fields: &[(&str, Real)]) -> Result<(), String> {
+    match fields.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((name, v)) => Err(format!(
+            "config field `{name}` must be a finite number >= 0 (got {v})"
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Checks that every `(name, value)` is a porosity-like fraction in `(0, 1)`, naming the first config field that is
 /// not.
 pub fn require_fraction(fields: &[(&str, Real)]) -> Result<(), String> {

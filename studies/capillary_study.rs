@@ -28,7 +28,9 @@ use porous_sph::scene::{
     PressureSolverSettings, Scene, Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_fraction, require_positive, Study, StudyConfig};
+use porous_sph::study::{
+    require_fraction, require_non_negative, require_positive, Study, StudyConfig,
+};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -127,9 +129,7 @@ impl StudyConfig for Config {
         if self.falloffs.len() < 2 || self.falloffs.iter().any(|b| !(0.0..=1.0).contains(b)) {
             return Err("config field `falloffs` needs at least two values in [0, 1]".into());
         }
-        if self.viscosity < 0.0 {
-            return Err("config field `viscosity` must be >= 0".into());
-        }
+        require_non_negative(&[("viscosity", self.viscosity)])?;
         Ok(())
     }
 }
@@ -313,12 +313,7 @@ fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Opt
     }
     let &(t, wet, saturated, level) = probe.history.last()?;
     println!("capillary_study: case {case}: wet {wet:.4} m, saturated {saturated:.4} m, level {level:.4} m at {t:.2} s");
-    let h = 4.0 * c.particle_radius;
-    let v_f = lattice_volume(
-        &CubicSpline::<2>::for_particle_radius(c.particle_radius),
-        c.particle_radius,
-    );
-    let predicted = adhesion * kernel_second_moment(2, h) / (RHO_F * G * v_f);
+    let predicted = adhesion * rise_per_adhesion(c);
     Some(Rise {
         adhesion,
         falloff,
@@ -327,6 +322,13 @@ fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Opt
         saturated,
         predicted,
     })
+}
+
+/// The model's `Z*/α₀ = M₂/(d ρ g V_f)` at the config's resolution (MODEL.md, capillary rise).
+fn rise_per_adhesion(c: &Config) -> Real {
+    let r = c.particle_radius;
+    let v_f = lattice_volume(&CubicSpline::<2>::for_particle_radius(r), r);
+    kernel_second_moment(2, 4.0 * r) / (RHO_F * G * v_f)
 }
 
 /// Least-squares line through `(x, y)`: slope and R².
@@ -391,11 +393,7 @@ fn main() {
             .collect();
         if below.len() >= 3 {
             let (slope, r2) = fit(&below);
-            let v_f = lattice_volume(
-                &CubicSpline::<2>::for_particle_radius(c.particle_radius),
-                c.particle_radius,
-            );
-            let predicted = kernel_second_moment(2, h) / (RHO_F * G * v_f);
+            let predicted = rise_per_adhesion(&c);
             study.check(
                 &case,
                 "R^2 of rise against adhesion",

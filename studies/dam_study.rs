@@ -42,7 +42,9 @@ use porous_sph::scene::{
     Scene, Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
+use porous_sph::study::{
+    require_dim, require_fraction, require_non_negative, require_positive, Study, StudyConfig,
+};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -176,9 +178,7 @@ impl StudyConfig for Config {
                 "config field `steady_window` must hold at least two `sample_interval`s".into(),
             );
         }
-        if self.viscosity < 0.0 {
-            return Err("config field `viscosity` must be >= 0".into());
-        }
+        require_non_negative(&[("viscosity", self.viscosity)])?;
         Ok(())
     }
 }

@@ -26,7 +26,9 @@ use porous_sph::scene::{
     Shape, TankShape, TimeStep,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
+use porous_sph::study::{
+    require_dim, require_fraction, require_non_negative, require_positive, Study, StudyConfig,
+};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -159,9 +161,7 @@ impl StudyConfig for Config {
                     .into(),
             );
         }
-        if self.viscosity < 0.0 {
-            return Err("config field `viscosity` must be >= 0".into());
-        }
+        require_non_negative(&[("viscosity", self.viscosity)])?;
         Ok(())
     }
 }
@@ -275,7 +275,7 @@ struct SphereProbe {
 impl SphereProbe {
     fn surface<const D: usize>(&self, sim: &Simulation<D>, centers: &[Vec<Real>]) -> Real {
         let w = 2.0 * self.spacing;
-        let mut tops: std::collections::HashMap<(i64, i64), Real> = Default::default();
+        let mut tops: std::collections::BTreeMap<(i64, i64), Real> = Default::default();
         for x in &sim.fluid().position {
             let far = centers.iter().zip(&self.radius).all(|(c, &r)| {
                 let h2: Real = (0..D - 1).map(|d| (x[d] - c[d]).powi(2)).sum();
@@ -299,6 +299,22 @@ impl SphereProbe {
 }
 
 impl<const D: usize> Observer<D> for SphereProbe {
+    /// The sampled radius of each sphere, from its particles' volume (pores included).
+    fn start(&mut self, sim: &Simulation<D>) -> anyhow::Result<()> {
+        self.radius = sim
+            .bodies()
+            .iter()
+            .map(|b| {
+                if D == 3 {
+                    (3.0 * b.volume / (4.0 * PI)).cbrt()
+                } else {
+                    (b.volume / PI).sqrt()
+                }
+            })
+            .collect();
+        Ok(())
+    }
+
     fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()> {
         let centers: Vec<Vec<Real>> = stats.bodies.iter().map(|b| b.center.clone()).collect();
         for (k, c) in centers.iter().enumerate() {
@@ -343,27 +359,9 @@ impl<const D: usize> Observer<D> for SphereProbe {
 fn run<const D: usize>(study: &mut Study, c: &Config) {
     let scene = scene(c);
     let spacing = 2.0 * c.particle_radius;
-    // The sampled radius of each sphere, from its particles' volume (pores included).
-    let radius: Vec<Real> = match Simulation::<D>::from_scene(&scene) {
-        Ok(sim) => sim
-            .bodies()
-            .iter()
-            .map(|b| {
-                if D == 3 {
-                    (3.0 * b.volume / (4.0 * PI)).cbrt()
-                } else {
-                    (b.volume / PI).sqrt()
-                }
-            })
-            .collect(),
-        Err(e) => {
-            study.record_unstable("spheres", &format!("scene error: {e}"));
-            return;
-        }
-    };
     let n = c.spheres.len();
     let mut probe = SphereProbe {
-        radius: radius.clone(),
+        radius: Vec::new(),
         spacing,
         settle_from: c.end_time - c.settle_window,
         landed: vec![None; n],
@@ -386,7 +384,7 @@ fn run<const D: usize>(study: &mut Study, c: &Config) {
     for (k, s) in c.spheres.iter().enumerate() {
         let case = format!("sphere_{k}");
         let expected = s.solid_density < RHO_F;
-        let top = probe.last_center[k][D - 1] + radius[k];
+        let top = probe.last_center[k][D - 1] + probe.radius[k];
         let floats = top > probe.last_surface && probe.landed[k].is_none();
         study.check(
             &case,

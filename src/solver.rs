@@ -205,6 +205,8 @@ pub struct Simulation<const D: usize> {
     solid_saturated: Vec<bool>,
     /// Fluid-phase densities of Eq. 1 (fluid and walls) when solids exist; `fluid.density` holds Eq. 4.
     phase_density: Vec<Real>,
+    /// The self-term weight of Eq. 4 per local fluid fraction (see [`density::PorePacking`]).
+    pore_packing: density::PorePacking,
     /// Drag and capillary forces of the fluid on each solid particle from the last velocity solve, and the
     /// pressure force (Eq. 17) from the last pressure solve.
     solid_drag_force: Vec<Vector<D>>,
@@ -466,6 +468,7 @@ impl<const D: usize> Simulation<D> {
             skeleton_volume,
             solid_saturated: Vec::new(),
             phase_density: Vec::new(),
+            pore_packing: density::PorePacking::new(&kernel, r),
             sources: Sources::new(scene, mass),
             next_fluid_id: sample.position.len() as u32,
             time: 0.0,
@@ -510,20 +513,28 @@ impl<const D: usize> Simulation<D> {
 
     /// Things in the scene that will not behave as a user may expect, one sentence each (empty if none).
     ///
-    /// A porous body with `φ ≤ V_f W(0)` (0.46 in 2D, 0.32 in 3D for the cubic spline at H = 4r) takes up no
-    /// water: the own kernel weight of a single water particle in its pores already fills them by Eq. 4.
+    /// A porous body with `φ < (2r / 0.75 H)^D` (0.444 in 2D, 0.296 in 3D at H = 4r) has under-resolved pore
+    /// water (see the comment below).
     pub fn warnings(&self) -> Vec<String> {
-        let limit = self.fluid.mass.first().copied().unwrap_or(0.0) / self.settings.rest_density
-            * self.kernel.w_zero();
+        // Pore water of fraction φ sits at a spacing 2r φ^{-1/D}; beyond 0.75 H the kernel hardly connects pore
+        // particles, Eq. 4 barely changes with their number (see `density::PorePacking`) and the pores hold their
+        // water loosely: measured in a still 2D tank, a saturated block of φ = 0.3 lost a third of its water in
+        // 1 s, one of φ = 0.4 had water moving at 0.3–1 m/s (φ = 0.8: 0.15–0.2 m/s, the solver tolerance's noise).
+        let h = self.kernel.support();
+        let r = self.settings.particle_radius;
+        let limit = (2.0 * r / (0.75 * h)).powi(D as i32);
         self.bodies
             .iter()
             .enumerate()
-            .filter(|(_, b)| b.porosity > 0.0 && b.porosity <= limit)
+            .filter(|(_, b)| b.porosity > 0.0 && b.porosity < limit)
             .map(|(k, b)| {
                 format!(
-                    "porous_bodies[{k}]: porosity {} is at or below V_f W(0) = {limit:.3} ({D}D): one water particle's own \
-                     kernel weight already fills such pores (Eq. 4), so this body will take up no water",
-                    b.porosity
+                    "porous_bodies[{k}]: porosity {} is below {limit:.3} ({D}D): the pore water's spacing \
+                     2r φ^(-1/{D}) = {:.2} r exceeds 0.75 H = {:.1} r, so the kernel hardly connects pore particles and \
+                     the pores hold their water loosely; use a higher porosity or 3D",
+                    b.porosity,
+                    2.0 * b.porosity.powf(-1.0 / D as Real),
+                    0.75 * h / r,
                 )
             })
             .collect()
@@ -662,9 +673,12 @@ impl<const D: usize> Simulation<D> {
             let t = Instant::now();
             density::mixture_density(
                 &self.phase_density,
+                &self.fluid.mass,
                 &self.fluid_solid,
                 &self.skeleton_volume,
                 rho0,
+                self.kernel.w_zero(),
+                &self.pore_packing,
                 &mut self.fluid.density,
             );
             density::saturation(

@@ -122,7 +122,7 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
     let (code, msg) = porous(&["check", path.to_str().unwrap()]);
     assert_eq!(code, 0, "{msg}");
     assert!(msg.contains("porous_bodies[0]: 10 particles"), "{msg}");
-    // φ = 0.3 in 2D is below the pore-entry limit V_f W(0) = 0.455: accepted, with a warning naming the body.
+    // φ = 0.3 in 2D is below the pore-resolution limit (2/3)² = 0.444: accepted, with a warning naming the body.
     let path = scene_file("narrow_pores", &body("").replace("0.5", "0.3"));
     let (code, msg) = porous(&["check", path.to_str().unwrap()]);
     assert_eq!(code, 0, "{msg}");

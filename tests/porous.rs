@@ -77,36 +77,71 @@ fn saturation_is_zero_dry_and_one_when_the_pores_are_full() {
     );
 }
 
+/// A 3D tank `[0, 0.3]² × [0, 0.5]` with water up to 0.35 m and a saturated porous cube `[0.06, 0.24]³`.
+fn submerged_block_3d(porosity: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 3, "particle_radius": 0.01, "end_time": 1.0,
+        "time_step": {{"cfl": {{"number": 0.4, "min_dt": 1e-6, "max_dt": 0.002}}}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": 0.5}},
+        "fluid_blocks": [{{"min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.35]}}],
+        "porous_bodies": [{{"shape": {{"box": {{"min": [0.06, 0.06, 0.06], "max": [0.24, 0.24, 0.24]}}}},
+            "porosity": {porosity}, "solid_density": 2000.0, "drag": 20.0, "saturated": true}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.5], "open_top": true}}}}]
+    }}"#
+    ))
+    .unwrap()
+}
+
+/// Runs a saturated submerged block for 1 s and checks: no particle created or lost; Eq. 4 in the block's interior
+/// (2H from its faces) equals ρ_f⁰ within 0.5 %; the block still holds φ of its volume in water within 0.03 (the
+/// porosity study's limit).
+fn saturated_block_keeps_its_water<const D: usize>(
+    scene: &Scene,
+    porosity: Real,
+    centre: Real,
+    half: Real,
+) {
+    let mut sim = Simulation::<D>::from_scene(scene).unwrap();
+    let n0 = sim.fluid().len();
+    let m0: Real = sim.fluid().mass.iter().sum();
+    let mut absorbed = 0.0;
+    while sim.time() < 1.0 {
+        absorbed = sim.step().unwrap().bodies[0].absorbed_volume;
+    }
+    let f = sim.fluid();
+    assert_eq!(f.len(), n0);
+    let mut ids = f.id.clone();
+    ids.sort();
+    assert_eq!(ids, (0..n0 as u32).collect::<Vec<_>>());
+    assert_eq!(f.mass.iter().sum::<Real>(), m0);
+    let h = sim.kernel().support();
+    let deep: Vec<Real> = (0..f.len())
+        .filter(|&i| (0..D).all(|d| (f.position[i][d] - centre).abs() < half - h))
+        .map(|i| f.density[i] / 1000.0 - 1.0)
+        .collect();
+    assert!(!deep.is_empty());
+    let mean = deep.iter().sum::<Real>() / deep.len() as Real;
+    assert!(
+        mean.abs() < 5e-3,
+        "{D}D φ = {porosity}: mean Eq. 4 deviation {mean}"
+    );
+    let fraction = absorbed / sim.bodies()[0].volume;
+    assert!(
+        (fraction - porosity).abs() < 0.03,
+        "{D}D φ = {porosity}: the block holds {fraction} of its volume in water"
+    );
+}
+
 #[test]
 fn fluid_in_a_saturated_block_is_at_rest_density_and_no_particle_is_lost() {
+    // 2D pore water at φ = 0.3 is under-resolved (spacing 3.65 r against H = 4r, see `Simulation::warnings`):
+    // there the block lost a third of its water in 1 s, so the sparse case runs in 3D (spacing 2.99 r).
     for porosity in [0.5, 0.8] {
-        let mut sim =
-            Simulation::<2>::from_scene(&submerged_block_2d(0.01, porosity, true, 0.45, 1.0))
-                .unwrap();
-        let n0 = sim.fluid().len();
-        let m0: Real = sim.fluid().mass.iter().sum();
-        while sim.time() < 1.0 {
-            sim.step().unwrap();
-        }
-        let f = sim.fluid();
-        assert_eq!(f.len(), n0);
-        let mut ids = f.id.clone();
-        ids.sort();
-        assert_eq!(ids, (0..n0 as u32).collect::<Vec<_>>());
-        assert_eq!(f.mass.iter().sum::<Real>(), m0);
-        // Eq. 4 inside the block, away from its surface (2H): the pressure solve holds it at ρ_f⁰.
-        let h = sim.kernel().support();
-        let deep: Vec<Real> = (0..f.len())
-            .filter(|&i| (0..2).all(|d| (f.position[i][d] - 0.2).abs() < 0.1 - h))
-            .map(|i| f.density[i] / 1000.0 - 1.0)
-            .collect();
-        assert!(!deep.is_empty());
-        let mean = deep.iter().sum::<Real>() / deep.len() as Real;
-        assert!(
-            mean.abs() < 5e-3,
-            "φ = {porosity}: mean Eq. 4 deviation {mean}"
-        );
+        let scene = submerged_block_2d(0.01, porosity, true, 0.45, 1.0);
+        saturated_block_keeps_its_water::<2>(&scene, porosity, 0.2, 0.1);
     }
+    saturated_block_keeps_its_water::<3>(&submerged_block_3d(0.3), 0.3, 0.15, 0.09);
 }
 
 #[test]

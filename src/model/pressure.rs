@@ -92,6 +92,8 @@ pub struct PressureWorkspace<const D: usize> {
     walls: SampleRows,
     /// `h_i = Σ_b (V_b/ρ⁰) ‖∇W_ib‖` over the walls per fluid particle, for the wall rows' diagonal bound.
     sample_gradient_norm: Vec<Real>,
+    /// `Σ_i V_i W_ki` per skeleton sample: the Shepard denominator of the pore pressure.
+    pore_weight: Vec<Real>,
 }
 
 /// Samples that carry a pressure of their own but do not move during the solve: wall samples (Akinci volumes)
@@ -341,6 +343,61 @@ fn interpolate_pore_pressure<const D: usize>(
     });
 }
 
+/// Adds to each fluid row's Jacobi diagonal a bound on how much its own pressure changes its density through the
+/// pore pressures `p_k` it takes part in (the Shepard average of [`interpolate_pore_pressure`], so
+/// `∂p_k/∂p_i = θ_ki = V_i W_ki / Σ_i' V_i' W_ki'`). The plain IISPH diagonal misses this path. For sparse pore
+/// water (3D φ ≤ 0.3, 2D φ ≤ 0.4: pore particles barely within each other's support) it is the dominant coupling
+/// and Jacobi diverged in the first step (measured: the average error grew ×1.07 per iteration in 3D at φ = 0.3,
+/// ×3.7 in 2D). The bound, `2 Δt² t_i u_i` with `t_i = Σ_k (V_k/ρ⁰) θ_ki ‖∇W_ik‖` (how fast `a_i` moves with `p_i`
+/// through the `p_k`) and `u_i = Σ_j m_j ‖∇W_ij‖ + Σ_k ρ⁰ V_k ‖∇W_ik‖` (how fast the densities of `i` and its
+/// neighbours move with an acceleration), the factor 2 for the own and the neighbours' accelerations, follows the
+/// same rule as the wall rows' bound in [`solve`]: a larger Jacobi diagonal slows convergence but cannot diverge.
+fn add_pore_pressure_diagonal<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    dt: Real,
+    pore_weight: &mut Vec<Real>,
+    diagonal: &mut [Real],
+) {
+    let set = &fluid.solids;
+    let to_fluid = set.to_fluid;
+    pore_weight.resize(set.len(), 0.0);
+    pore_weight.par_iter_mut().enumerate().for_each(|(k, den)| {
+        *den = if set.eligible.is_some_and(|e| !e[k]) {
+            0.0
+        } else {
+            to_fluid
+                .range(k)
+                .map(|q| {
+                    let i = to_fluid.index(q);
+                    fluid.mass[i] / fluid.density[i] * to_fluid.w(q)
+                })
+                .sum()
+        };
+    });
+    let inv_rho0 = 1.0 / fluid.rest_density;
+    let from_fluid = set.from_fluid;
+    let den = &*pore_weight;
+    diagonal.par_iter_mut().enumerate().for_each(|(i, a_ii)| {
+        let v_i = fluid.mass[i] / fluid.density[i];
+        let (mut t, mut u) = (0.0, 0.0);
+        for q in from_fluid.range(i) {
+            let k = from_fluid.index(q);
+            let g = from_fluid.grad_w(q).norm();
+            u += fluid.rest_density * set.volume[k] * g;
+            if den[k] > 0.0 {
+                t += set.volume[k] * inv_rho0 * (v_i * from_fluid.w(q) / den[k]) * g;
+            }
+        }
+        if t == 0.0 {
+            return;
+        }
+        for q in fluid.fluid.range(i) {
+            u += fluid.mass[fluid.fluid.index(q)] * fluid.fluid.grad_w(q).norm();
+        }
+        *a_ii -= 2.0 * dt * dt * t * u;
+    });
+}
+
 /// Solves for the fluid pressures `p`, wall pressures `wall_p` and skeleton pore pressures `solid_p` (warm starts
 /// on entry) and writes the fluid's pressure accelerations into `accel_out`.
 #[allow(clippy::too_many_arguments)] // three pressure sets and their outputs; bundling them would hide which is which
@@ -400,6 +457,9 @@ pub fn solve<const D: usize>(
             *s = rho0 - (rho + dt * div);
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
         });
+    if fluid.solids.eligible.is_some_and(|e| e.iter().any(|&x| x)) {
+        add_pore_pressure_diagonal(fluid, dt, &mut work.pore_weight, &mut work.diagonal);
+    }
     // Sample rows: source −Δt Dρ_b/Dt and a Jacobi diagonal. Neighbouring samples share their fluid neighbours
     // and are coupled about as strongly as each is to itself, so the plain diagonal `a_bb` lets Jacobi diverge.
     // The rows use the bound `R_b = Δt² Σ_i m_i ‖∇W_bi‖ h_i ≥ Σ_b' |A_bb'|` instead, with

@@ -110,6 +110,19 @@ pub fn lattice_volume<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real 
     1.0 / sum
 }
 
+/// `V_f Σ W` over a cubic lattice of spacing `2r φ^{-1/D}` (self term included): the fluid-phase part of Eq. 4 at
+/// a pore-water particle when the water fills a fraction `φ` of space on a regular lattice. 1 at `φ = 1` (the
+/// sampling lattice); above `φ` for sparse water, where the particle's own weight `V_f W(0)` dominates the sum
+/// (3D: 0.446 at φ = 0.4, 0.522 at 0.5; 2D: 0.488 at 0.4, 0.546 at 0.5). `φ` must lie in (0, 1].
+pub fn pore_lattice_sum<const D: usize>(kernel: &CubicSpline<D>, r: Real, phi: Real) -> Real {
+    let s = 2.0 * r * phi.powf(-1.0 / D as Real);
+    let n = (kernel.support() / s).ceil() as i64;
+    let v_f = lattice_volume(kernel, r);
+    let mut sum = 0.0;
+    patch::<D>(s, n, (-n, n), 0.0, |x| sum += kernel.w(&x));
+    v_f * sum
+}
+
 /// The outward offset of the wall layers at which a fluid particle touching a flat wall, with fluid volumes
 /// [`lattice_volume`] and Akinci boundary volumes, has exactly the rest density (see the module docs).
 pub fn wall_offset<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
@@ -210,8 +223,9 @@ pub fn sample_solids<const D: usize>(scene: &Scene) -> SolidSample<D> {
 /// Why a coarser lattice and not a subset of the body's lattice: Eq. 4 sums the fluid's own kernel weight
 /// `V_f W(0)` (0.32 in 3D, 0.46 in 2D) at every fluid particle, and a random subset of fraction φ of the lattice
 /// puts that whole self term on top of `φ` of everything else: `ρ̃/ρ⁰ = 1 + (1 − φ) V_f W(0)`, 16 % too dense at
-/// φ = 0.5 in 3D, so the first pressure solve blasts the pore water out. On the regular lattice of the right
-/// density the sum is within +2.2 % of rest (3D, φ = 0.5; 2D: +9 %).
+/// φ = 0.5 in 3D, so the first pressure solve blasts the pore water out. The regular lattice of the right
+/// density is exactly the packing for which Eq. 4's self-term weight is set (`model::density::PorePacking`), so
+/// the pore water starts at rest density away from the body's surface.
 fn pore_fluid<const D: usize>(body: &PorousBody, r: Real) -> Vec<Vector<D>> {
     let spacing = 2.0 * r / body.porosity.powf(1.0 / D as Real);
     let (lo, hi) = body.shape.bounds(D);
@@ -337,6 +351,21 @@ pub fn sample_boundaries<const D: usize>(scene: &Scene, offset: Real) -> Vec<Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn pore_lattice_sum_is_one_on_the_sampling_lattice_and_counts_the_self_term_when_sparse() {
+        let r = 0.01;
+        let k2 = CubicSpline::<2>::for_particle_radius(r);
+        let k3 = CubicSpline::<3>::for_particle_radius(r);
+        assert!((pore_lattice_sum(&k2, r, 1.0) - 1.0).abs() < 1e-12);
+        assert!((pore_lattice_sum(&k3, r, 1.0) - 1.0).abs() < 1e-12);
+        // Very sparse water: only the self term V_f W(0) is left.
+        let v3 = lattice_volume(&k3, r);
+        assert!((pore_lattice_sum(&k3, r, 0.05) - v3 * k3.w_zero()).abs() < 1e-12);
+        // Independent lattice sums (numpy, cubic spline with H = 4r) at φ = 0.4.
+        assert!((pore_lattice_sum(&k3, r, 0.4) - 0.4456).abs() < 1e-3);
+        assert!((pore_lattice_sum(&k2, r, 0.4) - 0.4877).abs() < 1e-3);
+    }
 
     #[test]
     fn lattice_volume_and_wall_offset_match_the_flat_wall_calculation() {

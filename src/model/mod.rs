@@ -4,13 +4,14 @@
 //! - [`pressure`]: the IISPH pressure solve (Ihmsen et al. 2014), Eq. 5 with clamping `p ≥ 0`.
 //! - [`viscosity`]: implicit viscosity (Weiler et al. 2018), Eq. 18, the first term of Eq. 23.
 //! - [`implicit`]: the strongly coupled matrix-free velocity operator of Eq. 23 and its preconditioned CG.
-//!
-//! The porous terms (Eq. 3–4, 6–8, 11–17) and elasticity (Eq. 19–22) join these modules in later issues.
+//! - [`drag`] (Eq. 16), [`capillary`] (Eq. 11–15), [`coupling`]: the fluid–solid coupling terms of Eq. 23.
+//! - [`elasticity`]: corotated linear SPH elasticity, Eq. 19–20, as a term of Eq. 23.
 
 pub mod capillary;
 pub mod coupling;
 pub mod density;
 pub mod drag;
+pub mod elasticity;
 pub mod implicit;
 pub mod pressure;
 pub mod viscosity;

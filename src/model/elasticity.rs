@@ -1,0 +1,554 @@
+//! Corotated linear SPH elasticity (Eq. 19–20; Becker et al. 2009, Peer et al. 2018), one of the terms of the
+//! implicit velocity system of Eq. 23.
+//!
+//! **Rest state, frozen at the start.** Each elastic particle `k` keeps its rest position `X_k`, its rest
+//! neighbours `l` (same body, `|X_k − X_l| < H`) and the kernel-corrected gradients
+//! `g_kl = C_kᵀ ∇W(X_l − X_k)` with `C_k = (Σ_l V_l (X_l − X_k) ∇W(X_l − X_k)ᵀ)⁻¹`, so that the deformation gradient
+//! ```text
+//! F_k = Σ_l V_l (x_l − x_k) g_klᵀ
+//! ```
+//! is exact for every affine motion, also at the body's surface.
+//!
+//! **Stress.** `R_k` is the rotation of the polar decomposition `F_k = R_k S_k` (Müller et al. 2016, warm-started
+//! from the last step: robust in 2D and 3D, also for inverted neighbourhoods), `ε_k = sym(R_kᵀ F_k) − I`,
+//! `σ_k = 2μ ε_k + λ tr(ε_k) I` (Eq. 20) and the first Piola–Kirchhoff stress `P_k = R_k σ_k`.
+//!
+//! **Force (our reading of Eq. 19).** The force is the negative gradient of the corotated energy
+//! `E = Σ_k V_k (μ ‖S_k − I‖² + λ/2 tr(S_k − I)²)`, whose derivative is exactly `P_k = R_k σ_k`:
+//! ```text
+//! f_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm)
+//! ```
+//! (rest neighbourhoods are symmetric). `E` is invariant under translations and rotations, so the force conserves
+//! linear and angular momentum, and a rigid motion produces neither stress nor force (both tested).
+//!
+//! **Implicit part.** With the rotations held for the step, `f` is linear in the positions: `f(x + Δt v) =
+//! f(x) + Δt K v` with `K v` the same sum for `Ṗ_k = R_k σ(sym(R_kᵀ Ḟ_k))`, `Ḟ_k = Σ_l V_l (v_l − v_k) g_klᵀ`.
+//! `K` is the negative Hessian of a convex quadratic energy, symmetric negative semi-definite, so the elastic term
+//! keeps `M − Δt F` of Eq. 23 symmetric positive definite: [`ElasticTerm`] adds `Δt K v` to the product, its
+//! `D × D` diagonal blocks to the preconditioner and `f(x^n)` to the right-hand side.
+
+use crate::kernel::CubicSpline;
+use crate::math::{Matrix, Real, Vector};
+use crate::model::implicit::VelocityTerm;
+use crate::neighbors::{Grid, NeighborList};
+use nalgebra::{Matrix2, Matrix3, Rotation2, Rotation3};
+use rayon::prelude::*;
+
+/// Lamé parameters of an isotropic linear-elastic material.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lame {
+    /// First Lamé parameter `λ` in Pa.
+    pub lambda: Real,
+    /// Shear modulus `μ` in Pa.
+    pub mu: Real,
+}
+
+impl Lame {
+    /// From Young's modulus `E` (Pa) and Poisson's ratio `ν` ∈ [0, 0.5): `λ = Eν/((1 + ν)(1 − 2ν))`,
+    /// `μ = E/(2(1 + ν))`. In 2D these are the plane-strain parameters (the cross-section of a long body).
+    pub fn from_young_poisson(young: Real, poisson: Real) -> Self {
+        Self {
+            lambda: young * poisson / ((1.0 + poisson) * (1.0 - 2.0 * poisson)),
+            mu: young / (2.0 * (1.0 + poisson)),
+        }
+    }
+
+    /// `σ = 2μ ε + λ tr(ε) I` (Eq. 20 without bloating).
+    pub fn stress<const D: usize>(&self, strain: &Matrix<D>) -> Matrix<D> {
+        strain * (2.0 * self.mu) + Matrix::<D>::identity() * (self.lambda * strain.trace())
+    }
+}
+
+/// The rotation of the polar decomposition of `f`, starting the iteration from `guess` (Müller et al. 2016, as
+/// implemented by nalgebra).
+pub fn polar_rotation<const D: usize>(f: &Matrix<D>, guess: &Matrix<D>) -> Matrix<D> {
+    const EPS: Real = 1e-12;
+    const MAX_ITER: usize = 50;
+    match D {
+        2 => {
+            let m = Matrix2::from_fn(|i, j| f[(i, j)]);
+            let g = Rotation2::from_matrix_unchecked(Matrix2::from_fn(|i, j| guess[(i, j)]));
+            let r = Rotation2::from_matrix_eps(&m, EPS, MAX_ITER, g);
+            Matrix::<D>::from_fn(|i, j| r.matrix()[(i, j)])
+        }
+        3 => {
+            let m = Matrix3::from_fn(|i, j| f[(i, j)]);
+            let g = Rotation3::from_matrix_unchecked(Matrix3::from_fn(|i, j| guess[(i, j)]));
+            let r = Rotation3::from_matrix_eps(&m, EPS, MAX_ITER, g);
+            Matrix::<D>::from_fn(|i, j| r.matrix()[(i, j)])
+        }
+        _ => unreachable!("the solver runs in 2D and 3D only"),
+    }
+}
+
+/// The elastic particles of all elastic bodies: rest state, rotations and stresses.
+#[derive(Clone, Debug)]
+pub struct ElasticSolid<const D: usize> {
+    volume: Vec<Real>,
+    lame: Vec<Lame>,
+    /// CSR rest neighbourhoods: the neighbours of `k` are `neighbor[offset[k]..offset[k + 1]]`.
+    offset: Vec<usize>,
+    neighbor: Vec<u32>,
+    /// For each slot (k, l), the slot of (l, k).
+    reverse: Vec<u32>,
+    /// Corrected gradients `g_kl` per slot.
+    grad: Vec<Vector<D>>,
+    /// `Σ_l V_l g_kl` per particle.
+    grad_sum: Vec<Vector<D>>,
+    /// Rotations `R_k` of the last [`update`](Self::update) (identity at rest).
+    rotation: Vec<Matrix<D>>,
+    /// Stresses `P_k = R_k σ_k` of the last update.
+    stress: Vec<Matrix<D>>,
+}
+
+impl<const D: usize> ElasticSolid<D> {
+    /// Builds the rest state from rest positions, volumes (pores included), per-particle Lamé parameters and a
+    /// body index per particle (particles of different bodies are never neighbours).
+    pub fn new(
+        rest: &[Vector<D>],
+        volume: &[Real],
+        lame: &[Lame],
+        body: &[u32],
+        kernel: &CubicSpline<D>,
+    ) -> Self {
+        let n = rest.len();
+        let h = kernel.support();
+        let grid = Grid::build(rest, h);
+        let list = NeighborList::build(rest, rest, &grid, h, true);
+        let mut offset = Vec::with_capacity(n + 1);
+        let mut neighbor = Vec::new();
+        offset.push(0);
+        for k in 0..n {
+            let mut own: Vec<u32> = list
+                .of(k)
+                .iter()
+                .copied()
+                .filter(|&l| body[l as usize] == body[k])
+                .collect();
+            own.sort_unstable();
+            neighbor.extend(own);
+            offset.push(neighbor.len());
+        }
+        let reverse = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let (offset, neighbor) = (&offset, &neighbor);
+                (offset[k]..offset[k + 1]).map(move |s| {
+                    let l = neighbor[s] as usize;
+                    let slots = &neighbor[offset[l]..offset[l + 1]];
+                    let at = slots
+                        .binary_search(&(k as u32))
+                        .expect("rest neighbourhoods are symmetric");
+                    (offset[l] + at) as u32
+                })
+            })
+            .collect();
+        let (offset_ref, neighbor_ref) = (&offset, &neighbor);
+        let grad: Vec<Vector<D>> = (0..n)
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let (offset, neighbor) = (offset_ref, neighbor_ref);
+                let slots = offset[k]..offset[k + 1];
+                let raw = move |s: usize| kernel.grad_w(&(rest[neighbor[s] as usize] - rest[k]));
+                let mut b = Matrix::<D>::zeros();
+                for s in slots.clone() {
+                    let l = neighbor[s] as usize;
+                    b += (rest[l] - rest[k]) * raw(s).transpose() * volume[l];
+                }
+                // A particle with too few neighbours to span space keeps the uncorrected gradient (scaled so
+                // that a full neighbourhood's B ≈ −I would give the same result).
+                let c = b.try_inverse().unwrap_or(-Matrix::<D>::identity());
+                slots.map(move |s| c.transpose() * raw(s))
+            })
+            .collect();
+        let grad_sum = (0..n)
+            .map(|k| {
+                (offset[k]..offset[k + 1])
+                    .map(|s| grad[s] * volume[neighbor[s] as usize])
+                    .sum()
+            })
+            .collect();
+        Self {
+            volume: volume.to_vec(),
+            lame: lame.to_vec(),
+            offset,
+            neighbor,
+            reverse,
+            grad,
+            grad_sum,
+            rotation: vec![Matrix::<D>::identity(); n],
+            stress: vec![Matrix::<D>::zeros(); n],
+        }
+    }
+
+    /// Number of elastic particles.
+    pub fn len(&self) -> usize {
+        self.volume.len()
+    }
+
+    /// True if there is no elastic particle.
+    pub fn is_empty(&self) -> bool {
+        self.volume.is_empty()
+    }
+
+    fn slots(&self, k: usize) -> std::ops::Range<usize> {
+        self.offset[k]..self.offset[k + 1]
+    }
+
+    /// `F_k = Σ_l V_l (x_l − x_k) g_klᵀ` (also the rate `Ḟ_k` when given velocities).
+    pub fn deformation_gradient(&self, k: usize, x: &[Vector<D>]) -> Matrix<D> {
+        let mut f = Matrix::<D>::zeros();
+        for s in self.slots(k) {
+            let l = self.neighbor[s] as usize;
+            f += (x[l] - x[k]) * self.grad[s].transpose() * self.volume[l];
+        }
+        f
+    }
+
+    /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`. Returns the
+    /// largest strain norm `‖ε_k‖`.
+    pub fn update(&mut self, x: &[Vector<D>]) -> Real {
+        let updated: Vec<(Matrix<D>, Matrix<D>, Real)> = (0..self.len())
+            .into_par_iter()
+            .map(|k| {
+                let f = self.deformation_gradient(k, x);
+                let r = polar_rotation(&f, &self.rotation[k]);
+                let rt_f = r.transpose() * f;
+                let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
+                (r, r * self.lame[k].stress(&strain), strain.norm())
+            })
+            .collect();
+        let mut largest: Real = 0.0;
+        for (k, (r, p, e)) in updated.into_iter().enumerate() {
+            self.rotation[k] = r;
+            self.stress[k] = p;
+            largest = largest.max(e);
+        }
+        largest
+    }
+
+    /// The stress `P_k = R_k σ_k` of the last update.
+    pub fn stress(&self, k: usize) -> &Matrix<D> {
+        &self.stress[k]
+    }
+
+    /// `out_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm)` for per-particle matrices `p` (stresses or their rates).
+    fn divergence(&self, p: &[Matrix<D>], out: &mut [Vector<D>]) {
+        out.par_iter_mut().enumerate().for_each(|(m, o)| {
+            let mut f = Vector::<D>::zeros();
+            for s in self.slots(m) {
+                let l = self.neighbor[s] as usize;
+                let back = self.reverse[s] as usize;
+                f += (p[m] * self.grad[s] - p[l] * self.grad[back]) * self.volume[l];
+            }
+            *o = f * self.volume[m];
+        });
+    }
+
+    /// The elastic forces `f(x)` for the stresses of the last [`update`](Self::update).
+    pub fn forces(&self, out: &mut [Vector<D>]) {
+        self.divergence(&self.stress, out);
+    }
+
+    /// `out += K v`: the change of the forces per unit displacement `v`, with the rotations of the last update held.
+    pub fn add_stiffness_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        let rate: Vec<Matrix<D>> = (0..self.len())
+            .into_par_iter()
+            .map(|k| {
+                let r = &self.rotation[k];
+                let rt_f = r.transpose() * self.deformation_gradient(k, v);
+                r * self.lame[k].stress(&((rt_f + rt_f.transpose()) * 0.5))
+            })
+            .collect();
+        let mut kv = vec![Vector::<D>::zeros(); self.len()];
+        self.divergence(&rate, &mut kv);
+        out.par_iter_mut().zip(kv).for_each(|(o, f)| *o += f);
+    }
+
+    /// `K_mm`, the `D × D` diagonal blocks of `K`, added to `out`.
+    ///
+    /// A displacement `a` of particle `m` alone changes `F_m` by `−a s_mᵀ` (`s_m = Σ_l V_l g_ml`) and each
+    /// neighbour's `F_l` by `V_m a g_lmᵀ`; with `M_R(b) = R (μ (‖b‖² I + b bᵀ) + λ b bᵀ) Rᵀ` this gives
+    /// `K_mm = −V_m (M_{R_m}(s_m) + V_m Σ_l V_l M_{R_l}(g_lm))`.
+    pub fn add_stiffness_diagonal(&self, out: &mut [Matrix<D>]) {
+        let block = |lame: &Lame, r: &Matrix<D>, b: &Vector<D>| {
+            let bb = b * b.transpose();
+            let inner = Matrix::<D>::identity() * (lame.mu * b.norm_squared())
+                + bb * (lame.mu + lame.lambda);
+            r * inner * r.transpose()
+        };
+        out.par_iter_mut().enumerate().for_each(|(m, o)| {
+            let mut neighbours = Matrix::<D>::zeros();
+            for s in self.slots(m) {
+                let l = self.neighbor[s] as usize;
+                let back = self.reverse[s] as usize;
+                neighbours +=
+                    block(&self.lame[l], &self.rotation[l], &self.grad[back]) * self.volume[l];
+            }
+            let own = block(&self.lame[m], &self.rotation[m], &self.grad_sum[m]);
+            *o -= (own + neighbours * self.volume[m]) * self.volume[m];
+        });
+    }
+}
+
+/// The elastic term of Eq. 23 over the elastic particles (unknowns `0..n`): implicit part `Δt K`, right-hand side
+/// `f(x^n)` from the last [`ElasticSolid::update`]. Rows of `held` particles (pinned by the scene) are left out:
+/// their velocity is prescribed.
+pub struct ElasticTerm<'a, const D: usize> {
+    /// The elastic particles.
+    pub solid: &'a ElasticSolid<D>,
+    /// The forces `f(x^n)`.
+    pub forces: &'a [Vector<D>],
+    /// Time step.
+    pub dt: Real,
+}
+
+impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
+    fn name(&self) -> &'static str {
+        "elasticity"
+    }
+
+    fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        let mut kv = vec![Vector::<D>::zeros(); v.len()];
+        self.solid.add_stiffness_product(v, &mut kv);
+        out.par_iter_mut()
+            .zip(kv)
+            .for_each(|(o, f)| *o += f * self.dt);
+    }
+
+    fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
+        let mut k = vec![Matrix::<D>::zeros(); diag.len()];
+        self.solid.add_stiffness_diagonal(&mut k);
+        diag.par_iter_mut()
+            .zip(k)
+            .for_each(|(d, b)| *d += b * self.dt);
+    }
+
+    fn add_rhs(&self, rhs: &mut [Vector<D>]) {
+        rhs.par_iter_mut()
+            .zip(self.forces)
+            .for_each(|(b, f)| *b += *f);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A block of `n^D` particles on the lattice of spacing `2r`, volumes `(2r)^D`.
+    fn block<const D: usize>(n: usize, r: Real) -> (Vec<Vector<D>>, Vec<Real>) {
+        let mut x = Vec::new();
+        let total = n.pow(D as u32);
+        for c in 0..total {
+            let mut p = Vector::<D>::zeros();
+            let mut rem = c;
+            for d in 0..D {
+                p[d] = (rem % n) as Real * 2.0 * r;
+                rem /= n;
+            }
+            x.push(p);
+        }
+        let v = vec![(2.0 * r).powi(D as i32); total];
+        (x, v)
+    }
+
+    fn solid<const D: usize>(x: &[Vector<D>], v: &[Real], lame: Lame) -> ElasticSolid<D> {
+        let r = 0.01;
+        ElasticSolid::new(
+            x,
+            v,
+            &vec![lame; x.len()],
+            &vec![0; x.len()],
+            &CubicSpline::<D>::for_particle_radius(r),
+        )
+    }
+
+    fn rotation<const D: usize>(angle: Real) -> Matrix<D> {
+        let mut r = Matrix::<D>::identity();
+        let (s, c) = angle.sin_cos();
+        r[(0, 0)] = c;
+        r[(0, 1)] = -s;
+        r[(1, 0)] = s;
+        r[(1, 1)] = c;
+        if D == 3 {
+            // Then about the first axis, so that the 3D rotation is not planar.
+            let mut q = Matrix::<D>::identity();
+            q[(1, 1)] = c;
+            q[(1, 2)] = -s;
+            q[(2, 1)] = s;
+            q[(2, 2)] = c;
+            r = q * r;
+        }
+        r
+    }
+
+    fn pseudo_random(k: usize, d: usize) -> Real {
+        ((k * 7919 + d * 104729) as Real * 0.618_033_988_7).fract() - 0.5
+    }
+
+    fn rigid_motion_gives_no_stress_and_no_force<const D: usize>() {
+        let lame = Lame::from_young_poisson(1e6, 0.3);
+        let (x0, v) = block::<D>(6, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        let r = rotation::<D>(0.7);
+        let shift = Vector::<D>::from_element(0.3);
+        let x: Vec<Vector<D>> = x0.iter().map(|p| r * p + shift).collect();
+        s.update(&x);
+        let mut f = vec![Vector::<D>::zeros(); x.len()];
+        s.forces(&mut f);
+        // Scale: the force a strain of 1 would give, E V / (2r).
+        let scale = 1e6 * v[0] / 0.02;
+        for (k, fk) in f.iter().enumerate() {
+            assert!(s.stress(k).norm() < 1e-6 * 1e6, "stress {}", s.stress(k));
+            assert!(fk.norm() < 1e-9 * scale, "force {fk}");
+        }
+    }
+
+    #[test]
+    fn rigid_motion_gives_no_stress_and_no_force_2d_3d() {
+        rigid_motion_gives_no_stress_and_no_force::<2>();
+        rigid_motion_gives_no_stress_and_no_force::<3>();
+    }
+
+    fn uniform_stretch_gives_hookes_stress_everywhere<const D: usize>() {
+        let lame = Lame::from_young_poisson(2e5, 0.25);
+        let (x0, v) = block::<D>(5, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        let e = 1e-3;
+        let x: Vec<Vector<D>> = x0.iter().map(|p| p * (1.0 + e)).collect();
+        s.update(&x);
+        // σ = (2μ + Dλ) e I for ε = e I, at every particle (the corrected gradients are exact for affine maps).
+        let expected = (2.0 * lame.mu + D as Real * lame.lambda) * e;
+        for k in 0..x.len() {
+            let p = s.stress(k);
+            for i in 0..D {
+                assert!((p[(i, i)] / expected - 1.0).abs() < 1e-9, "{p}");
+            }
+        }
+    }
+
+    #[test]
+    fn uniform_stretch_gives_hookes_stress_everywhere_2d_3d() {
+        uniform_stretch_gives_hookes_stress_everywhere::<2>();
+        uniform_stretch_gives_hookes_stress_everywhere::<3>();
+    }
+
+    fn deformed<const D: usize>(x0: &[Vector<D>], amplitude: Real) -> Vec<Vector<D>> {
+        let r = rotation::<D>(0.3);
+        x0.iter()
+            .enumerate()
+            .map(|(k, p)| r * p + Vector::<D>::from_fn(|d, _| amplitude * pseudo_random(k, d)))
+            .collect()
+    }
+
+    fn forces_conserve_momentum<const D: usize>() {
+        let lame = Lame::from_young_poisson(1e6, 0.3);
+        let (x0, v) = block::<D>(5, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        let x = deformed(&x0, 2e-3);
+        s.update(&x);
+        let mut f = vec![Vector::<D>::zeros(); x.len()];
+        s.forces(&mut f);
+        let total: Vector<D> = f.iter().sum();
+        let scale: Real = f.iter().map(|g| g.norm()).sum();
+        assert!(scale > 0.0);
+        assert!(total.norm() < 1e-10 * scale, "net force {total}");
+        // Angular momentum: Σ x ∧ f = 0 (the antisymmetric part of Σ x fᵀ).
+        let mut torque = Matrix::<D>::zeros();
+        for (p, g) in x.iter().zip(&f) {
+            torque += p * g.transpose() - g * p.transpose();
+        }
+        let lever: Real = x.iter().map(|p| p.norm()).fold(0.0, Real::max);
+        assert!(torque.norm() < 1e-8 * scale * lever, "net torque {torque}");
+    }
+
+    #[test]
+    fn elastic_forces_conserve_linear_and_angular_momentum_2d_3d() {
+        forces_conserve_momentum::<2>();
+        forces_conserve_momentum::<3>();
+    }
+
+    fn stiffness_is_the_symmetric_derivative_of_the_force<const D: usize>() {
+        let lame = Lame::from_young_poisson(1e6, 0.3);
+        let (x0, v) = block::<D>(5, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        let x = deformed(&x0, 1e-3);
+        s.update(&x);
+        let n = x.len();
+        let u: Vec<Vector<D>> = (0..n)
+            .map(|k| Vector::<D>::from_fn(|d, _| pseudo_random(k + 3, d)))
+            .collect();
+        let w: Vec<Vector<D>> = (0..n)
+            .map(|k| Vector::<D>::from_fn(|d, _| pseudo_random(2 * k + 1, d + 1)))
+            .collect();
+        let mut ku = vec![Vector::<D>::zeros(); n];
+        let mut kw = vec![Vector::<D>::zeros(); n];
+        s.add_stiffness_product(&u, &mut ku);
+        s.add_stiffness_product(&w, &mut kw);
+        let dot =
+            |a: &[Vector<D>], b: &[Vector<D>]| a.iter().zip(b).map(|(p, q)| p.dot(q)).sum::<Real>();
+        let (wku, ukw) = (dot(&w, &ku), dot(&u, &kw));
+        assert!(
+            (wku - ukw).abs() < 1e-10 * wku.abs().max(ukw.abs()),
+            "{wku} vs {ukw}"
+        );
+        assert!(
+            dot(&u, &ku) < 0.0,
+            "K must be negative definite on a non-rigid displacement"
+        );
+        // K u is the change of the force for a displacement u with the rotations held (exact: f is linear then).
+        let mut f0 = vec![Vector::<D>::zeros(); n];
+        s.forces(&mut f0);
+        let h = 1e-6;
+        let xh: Vec<Vector<D>> = x.iter().zip(&u).map(|(p, q)| p + q * h).collect();
+        let mut held = s.clone();
+        let stress: Vec<Matrix<D>> = (0..n)
+            .map(|k| {
+                let r = held.rotation[k];
+                let rt_f = r.transpose() * held.deformation_gradient(k, &xh);
+                r * lame.stress(&((rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity()))
+            })
+            .collect();
+        held.stress = stress;
+        let mut f1 = vec![Vector::<D>::zeros(); n];
+        held.forces(&mut f1);
+        for k in 0..n {
+            let fd = (f1[k] - f0[k]) / h;
+            assert!(
+                (fd - ku[k]).norm() < 1e-6 * ku[k].norm().max(1.0),
+                "{fd} vs {}",
+                ku[k]
+            );
+        }
+        // The diagonal blocks are the product with a displacement of one particle alone.
+        let mut diag = vec![Matrix::<D>::zeros(); n];
+        s.add_stiffness_diagonal(&mut diag);
+        for m in [0, n / 2, n - 1] {
+            for c in 0..D {
+                let mut e = vec![Vector::<D>::zeros(); n];
+                e[m][c] = 1.0;
+                let mut ke = vec![Vector::<D>::zeros(); n];
+                s.add_stiffness_product(&e, &mut ke);
+                let column = diag[m].column(c).into_owned();
+                assert!(
+                    (ke[m] - column).norm() < 1e-9 * column.norm(),
+                    "{} vs {column}",
+                    ke[m]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn stiffness_is_the_symmetric_derivative_of_the_force_2d_3d() {
+        stiffness_is_the_symmetric_derivative_of_the_force::<2>();
+        stiffness_is_the_symmetric_derivative_of_the_force::<3>();
+    }
+
+    #[test]
+    fn lame_parameters_of_steel_like_material() {
+        let l = Lame::from_young_poisson(200e9, 0.3);
+        assert!((l.mu / 76.923e9 - 1.0).abs() < 1e-4);
+        assert!((l.lambda / 115.385e9 - 1.0).abs() < 1e-4);
+    }
+}

@@ -18,8 +18,12 @@
 //! its velocity into that face is removed (inelastic, frictionless). Contact exerts no torque (a simplification:
 //! a tipping box on the floor does not roll over by contact); the fluid's forces and gravity do act on rotation.
 
+use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector};
-use crate::scene::Boundary;
+use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame};
+use crate::model::implicit::{self, CgStats, CgWorkspace};
+use crate::particles::SolidParticles;
+use crate::scene::{Boundary, VelocitySolverSettings};
 
 /// A rigid body made of solid particles `first..first + offsets.len()`.
 #[derive(Clone, Debug)]
@@ -155,58 +159,16 @@ impl<const D: usize> RigidBody<D> {
 
     /// Moves the body out of the walls and removes its velocity into them (see the module docs).
     fn resolve_contact(&mut self, walls: &[Boundary], radius: Real) {
-        // Largest push needed along +e_d (index d) and −e_d (index D + d).
         let mut push = [0.0 as Real; 6];
         for r0 in &self.offsets {
-            let x = self.center + self.rotation * r0;
-            for wall in walls {
-                match wall {
-                    Boundary::Tank(t) => {
-                        for d in 0..D {
-                            push[d] = push[d].max(t.min[d] + radius - x[d]);
-                            if !(t.open_top && d == D - 1) {
-                                push[D + d] = push[D + d].max(x[d] - (t.max[d] - radius));
-                            }
-                        }
-                    }
-                    Boundary::Box(b) => {
-                        // Inside the obstacle grown by r: out along the axis of least penetration.
-                        let mut best: Option<(usize, Real, bool)> = None;
-                        for d in 0..D {
-                            let below = x[d] - (b.min[d] - radius);
-                            let above = (b.max[d] + radius) - x[d];
-                            if below <= 0.0 || above <= 0.0 {
-                                best = None;
-                                break;
-                            }
-                            let (depth, up) = if above < below {
-                                (above, true)
-                            } else {
-                                (below, false)
-                            };
-                            if best.is_none_or(|(_, p, _)| depth < p) {
-                                best = Some((d, depth, up));
-                            }
-                        }
-                        if let Some((d, depth, up)) = best {
-                            let slot = if up { d } else { D + d };
-                            push[slot] = push[slot].max(depth);
-                        }
-                    }
-                }
-            }
+            wall_push(
+                &(self.center + self.rotation * r0),
+                walls,
+                radius,
+                &mut push,
+            );
         }
-        for d in 0..D {
-            let (up, down) = (push[d], push[D + d]);
-            if up > 0.0 {
-                self.center[d] += up;
-                self.velocity[d] = self.velocity[d].max(0.0);
-            }
-            if down > 0.0 {
-                self.center[d] -= down;
-                self.velocity[d] = self.velocity[d].min(0.0);
-            }
-        }
+        apply_push(&push, &mut self.center, &mut self.velocity);
     }
 
     /// Writes the particles' positions and velocities.
@@ -218,6 +180,205 @@ impl<const D: usize> RigidBody<D> {
             *v = self.velocity + w * r;
         }
     }
+}
+
+/// The particles of all elastic bodies and their per-step motion.
+///
+/// Each step, after the fluid's solves, one implicit solve of Eq. 23 restricted to the elastic particles:
+/// ```text
+/// (m_k + Δt a_k) v_k − Δt² (K v)_k = (m_k + Δt a_k) v_k^n + Δt (m_k g + f_k^fluid + f_k^el(x^n))
+/// ```
+/// with `f^fluid` the pressure (Eq. 17), drag and adhesion forces of the fluid from this step's solves, `a_k` the
+/// velocity derivative of drag and adhesion (implicit on the solid's side, as for rigid bodies), `K` the elastic
+/// stiffness with the rotations of `x^n` ([`crate::model::elasticity`]); pinned particles keep `v = 0`. Then
+/// `x ← x + Δt v` and contact with the walls particle by particle. **Partitioned coupling (this version):** the
+/// fluid's solves see the solid velocities of the step's start, the solid's solve the fluid's forces of this step;
+/// the strongly coupled system with fluid and solid unknowns together is the next step of issue 4.
+#[derive(Clone, Debug)]
+pub struct ElasticBodies<const D: usize> {
+    /// Solid particle index of each elastic particle.
+    pub index: Vec<usize>,
+    /// Pinned particles (velocity held at 0).
+    pub held: Vec<bool>,
+    solid: ElasticSolid<D>,
+    forces: Vec<Vector<D>>,
+    mass: Vec<Real>,
+    v_star: Vec<Vector<D>>,
+    v: Vec<Vector<D>>,
+    work: CgWorkspace<D>,
+    /// Largest strain norm `‖ε‖` of the last step.
+    pub max_strain: Real,
+}
+
+impl<const D: usize> ElasticBodies<D> {
+    /// The elastic particles `index` of `solid` with per-particle Lamé parameters `lame` and pinned flags `held`;
+    /// their current positions are the rest state.
+    pub fn new(
+        solid: &SolidParticles<D>,
+        index: Vec<usize>,
+        lame: &[Lame],
+        held: Vec<bool>,
+        kernel: &CubicSpline<D>,
+    ) -> Self {
+        let rest: Vec<Vector<D>> = index.iter().map(|&k| solid.position[k]).collect();
+        let volume: Vec<Real> = index.iter().map(|&k| solid.volume[k]).collect();
+        let body: Vec<u32> = index.iter().map(|&k| solid.body[k]).collect();
+        let n = index.len();
+        Self {
+            solid: ElasticSolid::new(&rest, &volume, lame, &body, kernel),
+            index,
+            held,
+            forces: vec![Vector::<D>::zeros(); n],
+            mass: vec![0.0; n],
+            v_star: vec![Vector::<D>::zeros(); n],
+            v: vec![Vector::<D>::zeros(); n],
+            work: CgWorkspace::default(),
+            max_strain: 0.0,
+        }
+    }
+
+    /// The elastic state (rest neighbourhoods, rotations, stresses).
+    pub fn solid(&self) -> &ElasticSolid<D> {
+        &self.solid
+    }
+
+    /// Kinetic energy `Σ ½ m v²` of the elastic particles.
+    pub fn kinetic_energy(&self, solid: &SolidParticles<D>) -> Real {
+        self.index
+            .iter()
+            .map(|&k| 0.5 * solid.mass[k] * solid.velocity[k].norm_squared())
+            .sum()
+    }
+
+    /// One step of the elastic particles of `solid` (see the type's docs): `fluid_force` and `damping` per solid
+    /// particle.
+    #[allow(clippy::too_many_arguments)] // the step's inputs are distinct physical quantities
+    pub fn step(
+        &mut self,
+        solid: &mut SolidParticles<D>,
+        fluid_force: &[Vector<D>],
+        damping: &[Real],
+        gravity: &Vector<D>,
+        walls: &[Boundary],
+        radius: Real,
+        settings: &VelocitySolverSettings,
+        dt: Real,
+    ) -> CgStats {
+        let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
+        self.max_strain = self.solid.update(&x);
+        self.solid.forces(&mut self.forces);
+        for (e, &k) in self.index.iter().enumerate() {
+            let m = solid.mass[k] + dt * damping[k];
+            self.mass[e] = m;
+            self.v_star[e] = if self.held[e] {
+                Vector::<D>::zeros()
+            } else {
+                solid.velocity[k] + (gravity * solid.mass[k] + fluid_force[k]) * (dt / m)
+            };
+        }
+        self.v.clone_from(&self.v_star);
+        let term = ElasticTerm {
+            solid: &self.solid,
+            forces: &self.forces,
+            held: &self.held,
+            dt,
+        };
+        let stats = implicit::solve(
+            &self.mass,
+            &self.v_star,
+            dt,
+            &[&term],
+            settings.tolerance,
+            settings.max_iterations,
+            &mut self.work,
+            &mut self.v,
+        );
+        for (e, &k) in self.index.iter().enumerate() {
+            let mut v = self.v[e];
+            let mut x = solid.position[k] + v * dt;
+            if !self.held[e] {
+                keep_off_walls(&mut x, &mut v, walls, radius);
+            }
+            solid.position[k] = x;
+            solid.velocity[k] = v;
+        }
+        stats
+    }
+}
+
+/// Raises `push` to the largest displacement a point at `x` needs to keep `radius` from every wall face: along
+/// `+e_d` in `push[d]` and along `−e_d` in `push[D + d]` (tanks: their inner faces, the top only if closed;
+/// obstacles: out along the axis of least penetration).
+fn wall_push<const D: usize>(
+    x: &Vector<D>,
+    walls: &[Boundary],
+    radius: Real,
+    push: &mut [Real; 6],
+) {
+    for wall in walls {
+        match wall {
+            Boundary::Tank(t) => {
+                for d in 0..D {
+                    push[d] = push[d].max(t.min[d] + radius - x[d]);
+                    if !(t.open_top && d == D - 1) {
+                        push[D + d] = push[D + d].max(x[d] - (t.max[d] - radius));
+                    }
+                }
+            }
+            Boundary::Box(b) => {
+                let mut best: Option<(usize, Real, bool)> = None;
+                for d in 0..D {
+                    let below = x[d] - (b.min[d] - radius);
+                    let above = (b.max[d] + radius) - x[d];
+                    if below <= 0.0 || above <= 0.0 {
+                        best = None;
+                        break;
+                    }
+                    let (depth, up) = if above < below {
+                        (above, true)
+                    } else {
+                        (below, false)
+                    };
+                    if best.is_none_or(|(_, p, _)| depth < p) {
+                        best = Some((d, depth, up));
+                    }
+                }
+                if let Some((d, depth, up)) = best {
+                    let slot = if up { d } else { D + d };
+                    push[slot] = push[slot].max(depth);
+                }
+            }
+        }
+    }
+}
+
+/// Moves `x` by `push` (see [`wall_push`]) and removes the velocity into each face it was pushed from
+/// (inelastic, frictionless contact).
+fn apply_push<const D: usize>(push: &[Real; 6], x: &mut Vector<D>, v: &mut Vector<D>) {
+    for d in 0..D {
+        let (up, down) = (push[d], push[D + d]);
+        if up > 0.0 {
+            x[d] += up;
+            v[d] = v[d].max(0.0);
+        }
+        if down > 0.0 {
+            x[d] -= down;
+            v[d] = v[d].min(0.0);
+        }
+    }
+}
+
+/// Keeps one particle `radius` away from every wall face: [`wall_push`] and [`apply_push`] for a single point
+/// (the contact of elastic bodies, particle by particle).
+pub fn keep_off_walls<const D: usize>(
+    x: &mut Vector<D>,
+    v: &mut Vector<D>,
+    walls: &[Boundary],
+    radius: Real,
+) {
+    let mut push = [0.0 as Real; 6];
+    wall_push(x, walls, radius, &mut push);
+    apply_push(&push, x, v);
 }
 
 /// The skew-symmetric `Ω` with `S Ω + Ω S = −L` for a symmetric second moment `S` and a skew-symmetric `L`,

@@ -18,6 +18,11 @@ pub type Matrix<const D: usize> = SMatrix<Real, D, D>;
 /// chunk sums are added in order, every reduction gives bit-identical results run to run and for any thread count.
 pub const REDUCTION_CHUNK: usize = 4096;
 
+/// Shortest run of particles a parallel loop hands to one thread: below it rayon's scheduling costs more than the
+/// work (measured: a 200-particle elastic column spent 150 µs per CG iteration, most of it in thread
+/// wake-ups, and 25 µs once loops over small sets stayed on one thread).
+pub const MIN_PARALLEL_LEN: usize = 512;
+
 /// Deterministic parallel sum of `f(i)` for `i in 0..n`.
 pub fn sum_deterministic(n: usize, f: impl Fn(usize) -> Real + Sync + Send) -> Real {
     let chunks = n.div_ceil(REDUCTION_CHUNK);

@@ -17,11 +17,12 @@
 //! porous parts), so the saving is visible. The solver knows nothing of outputs: observers read [`Simulation`]'s
 //! state through its accessors and the returned statistics.
 
-use crate::bodies::{self, RigidBody};
+use crate::bodies::{self, ElasticBodies, RigidBody};
 use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
+use crate::model::elasticity::Lame;
 use crate::model::{capillary, coupling, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
@@ -72,6 +73,8 @@ pub struct StepStats {
     pub drained_volume: Real,
     /// Per porous body, in scene order.
     pub bodies: Vec<BodyStats>,
+    /// The elasticity solve of the elastic bodies (`None` without elastic bodies).
+    pub elastic: Option<implicit::CgStats>,
     /// Wall-clock milliseconds of the parts of the step.
     pub timing: StepTiming,
 }
@@ -111,6 +114,8 @@ pub struct StepTiming {
     /// The porous parts included in the above: fluid–solid neighbours, Eq. 4 and 12, the drag term and the body
     /// forces (0 without porous bodies).
     pub porous_ms: Real,
+    /// The elasticity solve and the motion of the elastic bodies (part of `integrate_ms`).
+    pub elastic_ms: Real,
     /// The whole step.
     pub total_ms: Real,
 }
@@ -216,6 +221,8 @@ pub struct Simulation<const D: usize> {
     solid_damping: Vec<Real>,
     /// The rigid bodies, with the index of their scene body.
     rigid: Vec<(usize, RigidBody<D>)>,
+    /// The elastic bodies' particles (`None` without elastic bodies: no elasticity solve).
+    elastic: Option<ElasticBodies<D>>,
     /// The scene's walls (for rigid-body contact).
     walls: Vec<Boundary>,
     /// `α₀` and `β_cap` per solid particle.
@@ -264,7 +271,7 @@ impl<const D: usize> Simulation<D> {
         };
 
         let sample = scene::sample_fluid::<D>(scene);
-        if sample.position.is_empty() {
+        if sample.position.is_empty() && !scene.fluid_blocks.is_empty() {
             return Err(SceneError::invalid(
                 "fluid_blocks",
                 "the blocks hold no fluid particle",
@@ -420,6 +427,7 @@ impl<const D: usize> Simulation<D> {
                 )
             })
             .collect();
+        let elastic = elastic_bodies(scene, &solid, &kernel);
         Ok(Self {
             settings: Settings {
                 particle_radius: r,
@@ -444,6 +452,7 @@ impl<const D: usize> Simulation<D> {
             solid_pressure_force: vec![Vector::<D>::zeros(); solid.len()],
             solid_damping: vec![0.0; solid.len()],
             rigid,
+            elastic,
             walls: scene.boundaries.clone(),
             solid_adhesion: solid
                 .body
@@ -635,8 +644,26 @@ impl<const D: usize> Simulation<D> {
         self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
         if self.has_solids() {
             let t = Instant::now();
-            if !self.rigid.is_empty() {
+            if self.solids_move() {
                 self.solid_grid = Grid::build(&self.solid.position, h);
+            }
+            if self.elastic.is_some() {
+                // Deforming bodies: Σ_l V_l W_kl and Eq. 3 change with the positions.
+                let s = &self.solid.position;
+                let mut solid_solid = NeighborList::build(s, s, &self.solid_grid, h, true);
+                solid_solid.cache_kernel(s, s, &self.kernel);
+                density::solid_volume_sum(
+                    &self.solid.volume,
+                    &solid_solid,
+                    self.kernel.w_zero(),
+                    &mut self.solid_volume_sum,
+                );
+                density::solid_density(
+                    &self.solid.mass,
+                    &self.solid.volume,
+                    &self.solid_volume_sum,
+                    &mut self.solid.density,
+                );
             }
             let s = &self.solid.position;
             self.fluid_solid = NeighborList::build(x, s, &self.solid_grid, h, false);
@@ -863,7 +890,7 @@ impl<const D: usize> Simulation<D> {
         }
         self.solid_damping.clear();
         self.solid_damping.resize(ns, 0.0);
-        if !self.rigid.is_empty() {
+        if self.solids_move() {
             if let Some(d) = &drag {
                 d.add_solid_damping(&mut self.solid_damping);
             }
@@ -1011,6 +1038,39 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
+    /// Moves the elastic bodies by one implicit elasticity solve under gravity and the fluid's forces (see
+    /// [`ElasticBodies`]); `None` without elastic bodies.
+    fn move_elastic_bodies(&mut self, dt: Real) -> Option<implicit::CgStats> {
+        let elastic = self.elastic.as_mut()?;
+        let forces: Vec<Vector<D>> = (0..self.solid.len())
+            .map(|k| {
+                self.solid_pressure_force[k]
+                    + self.solid_drag_force[k]
+                    + self.solid_adhesion_force[k]
+            })
+            .collect();
+        Some(elastic.step(
+            &mut self.solid,
+            &forces,
+            &self.solid_damping,
+            &self.settings.gravity,
+            &self.walls,
+            self.settings.particle_radius,
+            &self.settings.velocity,
+            dt,
+        ))
+    }
+
+    /// True if some porous body moves (rigid or elastic): the solid grid follows it every step.
+    fn solids_move(&self) -> bool {
+        !self.rigid.is_empty() || self.elastic.is_some()
+    }
+
+    /// The elastic bodies, if any.
+    pub fn elastic(&self) -> Option<&ElasticBodies<D>> {
+        self.elastic.as_ref()
+    }
+
     /// The fluid state the pressure solve reads, with fluid velocities `velocity`.
     fn pressure_view<'a>(&'a self, velocity: &'a [Vector<D>]) -> pressure::FluidView<'a, D> {
         pressure::FluidView {
@@ -1084,6 +1144,9 @@ impl<const D: usize> Simulation<D> {
         if !self.rigid.is_empty() {
             self.move_rigid_bodies(dt);
         }
+        let t_elastic = Instant::now();
+        let elastic = self.move_elastic_bodies(dt);
+        let elastic_ms = ms_since(t_elastic);
         if !self.sources.is_empty() {
             self.sources.drain(&mut self.fluid);
             self.sources
@@ -1097,7 +1160,11 @@ impl<const D: usize> Simulation<D> {
                 .rigid
                 .iter()
                 .map(|(_, b)| b.kinetic_energy())
-                .sum::<Real>();
+                .sum::<Real>()
+            + self
+                .elastic
+                .as_ref()
+                .map_or(0.0, |e| e.kinetic_energy(&self.solid));
         let sv = &self.solid.velocity;
         let max_speed = max_deterministic(v.len(), |i| v[i].norm())
             .max(max_deterministic(sv.len(), |k| sv[k].norm()));
@@ -1120,6 +1187,7 @@ impl<const D: usize> Simulation<D> {
                     / self.solid.len() as Real
             },
             bodies,
+            elastic,
             fluid_particles: self.fluid.len(),
             inflow_volume: self.sources.added_volume,
             drained_volume: self.sources.drained_volume,
@@ -1130,6 +1198,7 @@ impl<const D: usize> Simulation<D> {
                 pressure_ms: ms(t3, t4),
                 integrate_ms: ms(t4, t5),
                 porous_ms: self.porous_ms,
+                elastic_ms,
                 total_ms: ms(t0, t5),
             },
         })
@@ -1170,4 +1239,34 @@ impl<const D: usize> Simulation<D> {
             position: x.iter().copied().collect(),
         })
     }
+}
+
+/// The elastic bodies of `scene` (`None` if it has none): Lamé parameters from `youngs_modulus` and
+/// `poisson_ratio` (default 0.3), pinned particles inside each body's `pinned` box.
+fn elastic_bodies<const D: usize>(
+    scene: &Scene,
+    solid: &SolidParticles<D>,
+    kernel: &CubicSpline<D>,
+) -> Option<ElasticBodies<D>> {
+    let mut index = Vec::new();
+    let mut lame = Vec::new();
+    let mut held = Vec::new();
+    for (k, &b) in solid.body.iter().enumerate() {
+        let body = &scene.porous_bodies[b as usize];
+        if body.kind != BodyKind::Elastic {
+            continue;
+        }
+        index.push(k);
+        lame.push(Lame::from_young_poisson(
+            body.youngs_modulus.unwrap_or(0.0),
+            body.poisson_ratio.unwrap_or(0.3),
+        ));
+        let x = solid.position[k];
+        held.push(
+            body.pinned.as_ref().is_some_and(|p| {
+                (0..D).all(|d| x[d] >= p.min[d] - 1e-9 && x[d] <= p.max[d] + 1e-9)
+            }),
+        );
+    }
+    (!index.is_empty()).then(|| ElasticBodies::new(solid, index, &lame, held, kernel))
 }

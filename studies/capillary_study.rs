@@ -176,19 +176,18 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
             open_top: true,
         })],
         porous_bodies: vec![PorousBody {
-            shape: Shape::Box(BoxShape {
-                min: vec![b0, 0.0],
-                max: vec![b1, c.block_height],
-            }),
-            porosity: c.porosity,
-            solid_density: 1500.0,
-            kind: Default::default(),
             drag: c.porous_viscosity,
             adhesion,
             adhesion_falloff: falloff,
-            saturated: false,
-            permeability: None,
-            capillary_rise: None,
+
+            ..PorousBody::new(
+                Shape::Box(BoxShape {
+                    min: vec![b0, 0.0],
+                    max: vec![b1, c.block_height],
+                }),
+                c.porosity,
+                1500.0,
+            )
         }],
         coupling: Default::default(),
         inflows: Vec::new(),

@@ -268,24 +268,21 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
             open_top: true,
         })],
         porous_bodies: vec![PorousBody {
-            shape: Shape::Polygon {
-                vertices: vec![
-                    [0.0, 0.0],
-                    [dam.crest_start, c.dam_height],
-                    [dam.crest_end, c.dam_height],
-                    [dam.toe, 0.0],
-                ],
-                extent: (d == 3).then_some([0.0, c.depth]),
-            },
-            porosity: c.porosity,
-            solid_density: c.solid_density,
-            kind: Default::default(),
             drag: porous_viscosity,
-            adhesion: 0.0,
-            adhesion_falloff: 0.0,
-            permeability: None,
-            capillary_rise: None,
-            saturated: false,
+
+            ..PorousBody::new(
+                Shape::Polygon {
+                    vertices: vec![
+                        [0.0, 0.0],
+                        [dam.crest_start, c.dam_height],
+                        [dam.crest_end, c.dam_height],
+                        [dam.toe, 0.0],
+                    ],
+                    extent: (d == 3).then_some([0.0, c.depth]),
+                },
+                c.porosity,
+                c.solid_density,
+            )
         }],
         coupling: Default::default(),
         inflows: vec![Inflow {

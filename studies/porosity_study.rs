@@ -175,19 +175,16 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             open_top: true,
         })],
         porous_bodies: vec![PorousBody {
-            shape: Shape::Box(BoxShape {
-                min: vec![0.0; d],
-                max: block_max,
-            }),
-            porosity,
-            solid_density: c.solid_density,
-            kind: Default::default(),
             drag: porosity * rho0 * g / (darcy_coefficient(d, h) * c.drainage_speed),
-            adhesion: 0.0,
-            adhesion_falloff: 0.0,
-            permeability: None,
-            capillary_rise: None,
-            saturated: false,
+
+            ..PorousBody::new(
+                Shape::Box(BoxShape {
+                    min: vec![0.0; d],
+                    max: block_max,
+                }),
+                porosity,
+                c.solid_density,
+            )
         }],
         coupling: Default::default(),
         inflows: Vec::new(),

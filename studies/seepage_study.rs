@@ -198,16 +198,9 @@ fn porous_box(
     saturated: bool,
 ) -> PorousBody {
     PorousBody {
-        shape: Shape::Box(BoxShape { min, max }),
-        porosity,
-        solid_density: 1500.0,
-        kind: Default::default(),
         drag,
-        adhesion: 0.0,
-        adhesion_falloff: 0.0,
-        permeability: None,
-        capillary_rise: None,
         saturated,
+        ..PorousBody::new(Shape::Box(BoxShape { min, max }), porosity, 1500.0)
     }
 }
 

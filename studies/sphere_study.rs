@@ -223,19 +223,17 @@ fn scene(c: &Config) -> Scene {
             .iter()
             .zip(centers(c))
             .map(|(s, center)| PorousBody {
-                shape: Shape::Sphere {
-                    center,
-                    radius: s.radius,
-                },
-                porosity: s.porosity,
-                solid_density: s.solid_density,
                 kind: BodyKind::Rigid,
                 drag: c.porous_viscosity,
-                adhesion: 0.0,
-                adhesion_falloff: 0.0,
-                saturated: false,
-                permeability: None,
-                capillary_rise: None,
+
+                ..PorousBody::new(
+                    Shape::Sphere {
+                        center,
+                        radius: s.radius,
+                    },
+                    s.porosity,
+                    s.solid_density,
+                )
             })
             .collect(),
         coupling: Default::default(),

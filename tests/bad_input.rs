@@ -191,6 +191,31 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "porous_bodies[0].shape.polygon.extent",
         ),
         (
+            "elastic_without_modulus",
+            body(", \"kind\": \"elastic\""),
+            "porous_bodies[0].youngs_modulus",
+        ),
+        (
+            "elastic_negative_modulus",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": -5"),
+            "porous_bodies[0].youngs_modulus",
+        ),
+        (
+            "poisson_ratio_half",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"poisson_ratio\": 0.5"),
+            "porous_bodies[0].poisson_ratio",
+        ),
+        (
+            "modulus_on_fixed_body",
+            body(", \"youngs_modulus\": 1e5"),
+            "porous_bodies[0].youngs_modulus",
+        ),
+        (
+            "pinned_box_inverted",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"pinned\": {\"min\": [0.3, 0.0], \"max\": [0.2, 0.1]}"),
+            "porous_bodies[0].pinned",
+        ),
+        (
             "drag_and_permeability",
             body(", \"drag\": 5, \"permeability\": 1e-9"),
             "porous_bodies[0].permeability",

@@ -28,7 +28,7 @@
 //! `D × D` diagonal blocks to the preconditioner and `f(x^n)` to the right-hand side.
 
 use crate::kernel::CubicSpline;
-use crate::math::{Matrix, Real, Vector};
+use crate::math::{Matrix, Real, Vector, MIN_PARALLEL_LEN};
 use crate::model::implicit::VelocityTerm;
 use crate::neighbors::{Grid, NeighborList};
 use nalgebra::{Matrix2, Matrix3, Rotation2, Rotation3};
@@ -131,6 +131,7 @@ impl<const D: usize> ElasticSolid<D> {
         }
         let reverse = (0..n)
             .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
             .flat_map_iter(|k| {
                 let (offset, neighbor) = (&offset, &neighbor);
                 (offset[k]..offset[k + 1]).map(move |s| {
@@ -146,6 +147,7 @@ impl<const D: usize> ElasticSolid<D> {
         let (offset_ref, neighbor_ref) = (&offset, &neighbor);
         let grad: Vec<Vector<D>> = (0..n)
             .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
             .flat_map_iter(|k| {
                 let (offset, neighbor) = (offset_ref, neighbor_ref);
                 let slots = offset[k]..offset[k + 1];
@@ -210,6 +212,7 @@ impl<const D: usize> ElasticSolid<D> {
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
         let updated: Vec<(Matrix<D>, Matrix<D>, Real)> = (0..self.len())
             .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
             .map(|k| {
                 let f = self.deformation_gradient(k, x);
                 let r = polar_rotation(&f, &self.rotation[k]);
@@ -234,15 +237,18 @@ impl<const D: usize> ElasticSolid<D> {
 
     /// `out_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm)` for per-particle matrices `p` (stresses or their rates).
     fn divergence(&self, p: &[Matrix<D>], out: &mut [Vector<D>]) {
-        out.par_iter_mut().enumerate().for_each(|(m, o)| {
-            let mut f = Vector::<D>::zeros();
-            for s in self.slots(m) {
-                let l = self.neighbor[s] as usize;
-                let back = self.reverse[s] as usize;
-                f += (p[m] * self.grad[s] - p[l] * self.grad[back]) * self.volume[l];
-            }
-            *o = f * self.volume[m];
-        });
+        out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .enumerate()
+            .for_each(|(m, o)| {
+                let mut f = Vector::<D>::zeros();
+                for s in self.slots(m) {
+                    let l = self.neighbor[s] as usize;
+                    let back = self.reverse[s] as usize;
+                    f += (p[m] * self.grad[s] - p[l] * self.grad[back]) * self.volume[l];
+                }
+                *o = f * self.volume[m];
+            });
     }
 
     /// The elastic forces `f(x)` for the stresses of the last [`update`](Self::update).
@@ -254,6 +260,7 @@ impl<const D: usize> ElasticSolid<D> {
     pub fn add_stiffness_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
         let rate: Vec<Matrix<D>> = (0..self.len())
             .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
             .map(|k| {
                 let r = &self.rotation[k];
                 let rt_f = r.transpose() * self.deformation_gradient(k, v);
@@ -262,7 +269,10 @@ impl<const D: usize> ElasticSolid<D> {
             .collect();
         let mut kv = vec![Vector::<D>::zeros(); self.len()];
         self.divergence(&rate, &mut kv);
-        out.par_iter_mut().zip(kv).for_each(|(o, f)| *o += f);
+        out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .zip(kv)
+            .for_each(|(o, f)| *o += f);
     }
 
     /// `K_mm`, the `D × D` diagonal blocks of `K`, added to `out`.
@@ -277,17 +287,20 @@ impl<const D: usize> ElasticSolid<D> {
                 + bb * (lame.mu + lame.lambda);
             r * inner * r.transpose()
         };
-        out.par_iter_mut().enumerate().for_each(|(m, o)| {
-            let mut neighbours = Matrix::<D>::zeros();
-            for s in self.slots(m) {
-                let l = self.neighbor[s] as usize;
-                let back = self.reverse[s] as usize;
-                neighbours +=
-                    block(&self.lame[l], &self.rotation[l], &self.grad[back]) * self.volume[l];
-            }
-            let own = block(&self.lame[m], &self.rotation[m], &self.grad_sum[m]);
-            *o -= (own + neighbours * self.volume[m]) * self.volume[m];
-        });
+        out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .enumerate()
+            .for_each(|(m, o)| {
+                let mut neighbours = Matrix::<D>::zeros();
+                for s in self.slots(m) {
+                    let l = self.neighbor[s] as usize;
+                    let back = self.reverse[s] as usize;
+                    neighbours +=
+                        block(&self.lame[l], &self.rotation[l], &self.grad[back]) * self.volume[l];
+                }
+                let own = block(&self.lame[m], &self.rotation[m], &self.grad_sum[m]);
+                *o -= (own + neighbours * self.volume[m]) * self.volume[m];
+            });
     }
 }
 
@@ -299,6 +312,8 @@ pub struct ElasticTerm<'a, const D: usize> {
     pub solid: &'a ElasticSolid<D>,
     /// The forces `f(x^n)`.
     pub forces: &'a [Vector<D>],
+    /// Particles whose velocity is prescribed (their rows are left out).
+    pub held: &'a [bool],
     /// Time step.
     pub dt: Real,
 }
@@ -312,22 +327,35 @@ impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
         let mut kv = vec![Vector::<D>::zeros(); v.len()];
         self.solid.add_stiffness_product(v, &mut kv);
         out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .zip(kv)
-            .for_each(|(o, f)| *o += f * self.dt);
+            .zip(self.held)
+            .for_each(|((o, f), &held)| {
+                if !held {
+                    *o += f * self.dt
+                }
+            });
     }
 
     fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
         let mut k = vec![Matrix::<D>::zeros(); diag.len()];
         self.solid.add_stiffness_diagonal(&mut k);
         diag.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .zip(k)
             .for_each(|(d, b)| *d += b * self.dt);
     }
 
     fn add_rhs(&self, rhs: &mut [Vector<D>]) {
         rhs.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .zip(self.forces)
-            .for_each(|(b, f)| *b += *f);
+            .zip(self.held)
+            .for_each(|((b, f), &held)| {
+                if !held {
+                    *b += *f
+                }
+            });
     }
 }
 

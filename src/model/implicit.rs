@@ -9,7 +9,7 @@
 //! and its right-hand side. For pair forces that are equal and opposite and depend on `v_i − v_j`, `F` is
 //! symmetric negative semi-definite, so `M − Δt F` is symmetric positive definite and CG applies.
 
-use crate::math::{sum_deterministic, Matrix, Real, Vector};
+use crate::math::{sum_deterministic, Matrix, Real, Vector, MIN_PARALLEL_LEN};
 use rayon::prelude::*;
 
 /// One force of the implicit system. Unknowns are indexed `0..n` over all dynamic particles.
@@ -60,11 +60,14 @@ fn apply<const D: usize>(
     x: &[Vector<D>],
     out: &mut [Vector<D>],
 ) {
-    out.par_iter_mut().for_each(|o| *o = Vector::<D>::zeros());
+    out.par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
+        .for_each(|o| *o = Vector::<D>::zeros());
     for t in terms {
         t.add_product(x, out);
     }
     out.par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, o)| *o = x[i] * mass[i] - *o * dt);
 }
@@ -104,23 +107,30 @@ pub fn solve<const D: usize>(
     }
     work.rhs
         .par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, b)| *b = v_star[i] * mass[i] + *b * dt);
     // Block-Jacobi preconditioner: (m_i I − Δt F_ii)^{-1}.
     for t in terms {
         t.add_diagonal(&mut work.inv_diag);
     }
-    work.inv_diag.par_iter_mut().enumerate().for_each(|(i, d)| {
-        let block = Matrix::<D>::identity() * mass[i] - *d * dt;
-        *d = block
-            .try_inverse()
-            .unwrap_or_else(|| Matrix::<D>::identity() / mass[i]);
-    });
+    work.inv_diag
+        .par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
+        .enumerate()
+        .for_each(|(i, d)| {
+            let block = Matrix::<D>::identity() * mass[i] - *d * dt;
+            *d = block
+                .try_inverse()
+                .unwrap_or_else(|| Matrix::<D>::identity() / mass[i]);
+        });
 
     let b_norm = dot(&work.rhs, &work.rhs).sqrt();
     let mut stats = CgStats::default();
     if b_norm == 0.0 || !b_norm.is_finite() {
-        v.par_iter_mut().for_each(|x| *x = zero);
+        v.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .for_each(|x| *x = zero);
         stats.converged = b_norm == 0.0;
         stats.residual = if b_norm == 0.0 { 0.0 } else { Real::NAN };
         return stats;
@@ -135,6 +145,7 @@ pub fn solve<const D: usize>(
         inv_diag,
     } = work;
     r.par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
     let mut residual = dot(r, r).sqrt() / b_norm;
@@ -145,6 +156,7 @@ pub fn solve<const D: usize>(
         return stats;
     }
     z.par_iter_mut()
+        .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
     p.copy_from_slice(z);
@@ -157,9 +169,11 @@ pub fn solve<const D: usize>(
         }
         let alpha = rz / pap;
         v.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(i, vi)| *vi += p[i] * alpha);
         r.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(i, ri)| *ri -= ap[i] * alpha);
         stats.iterations += 1;
@@ -170,12 +184,14 @@ pub fn solve<const D: usize>(
             break;
         }
         z.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(i, zi)| *zi = inv_diag[i] * r[i]);
         let rz_new = dot(r, z);
         let beta = rz_new / rz;
         rz = rz_new;
         p.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(i, pi)| *pi = z[i] + *pi * beta);
     }

@@ -288,6 +288,9 @@ pub enum BodyKind {
     /// Moves as one rigid body under gravity, the fluid's pressure, drag and adhesion forces, and contact with the
     /// container (see `bodies`).
     Rigid,
+    /// Deforms under gravity and the fluid's forces by corotated linear elasticity (`model::elasticity`,
+    /// Eq. 19–20) with `youngs_modulus` and `poisson_ratio`; particles inside `pinned` are held in place.
+    Elastic,
 }
 
 /// A porous solid body (MODEL.md "Sampling and masses", Sec. 3.1–3.3).
@@ -324,6 +327,36 @@ pub struct PorousBody {
     /// that gives it at the scene's resolution (`model::capillary::adhesion_for_rise`).
     #[serde(default)]
     pub capillary_rise: Option<Real>,
+    /// Elastic bodies: Young's modulus `E` in Pa of the porous material as a whole (the skeleton with its pores).
+    #[serde(default)]
+    pub youngs_modulus: Option<Real>,
+    /// Elastic bodies: Poisson's ratio `ν` in [0, 0.5) (default 0.3; in 2D the plane-strain value).
+    #[serde(default)]
+    pub poisson_ratio: Option<Real>,
+    /// Elastic bodies: the body's particles inside this box are held in place (a clamp).
+    #[serde(default)]
+    pub pinned: Option<BoxShape>,
+}
+
+impl PorousBody {
+    /// A fixed, dry body of `shape` with no drag, adhesion or elasticity: the defaults of every optional field.
+    pub fn new(shape: Shape, porosity: Real, solid_density: Real) -> Self {
+        Self {
+            shape,
+            porosity,
+            solid_density,
+            kind: BodyKind::Fixed,
+            drag: 0.0,
+            adhesion: 0.0,
+            adhesion_falloff: 0.0,
+            saturated: false,
+            permeability: None,
+            capillary_rise: None,
+            youngs_modulus: None,
+            poisson_ratio: None,
+            pinned: None,
+        }
+    }
 }
 
 /// The treatment of the coupling forces (MODEL.md Sec. 3.3, Fig. 5).

@@ -1,6 +1,6 @@
 //! Range checks for every scene value, each error naming the field and the allowed range.
 
-use super::{Boundary, Scene, SceneError, Shape, TimeStep};
+use super::{BodyKind, Boundary, Scene, SceneError, Shape, TimeStep};
 use crate::math::Real;
 
 /// Largest number of particles a scene may create (a guard against a radius typo that would exhaust memory).
@@ -261,10 +261,10 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
 
     // Fluid.
-    if s.fluid_blocks.is_empty() {
+    if s.fluid_blocks.is_empty() && s.porous_bodies.is_empty() && s.inflows.is_empty() {
         return Err(SceneError::invalid(
             "fluid_blocks",
-            "the scene has no fluid: give at least one block",
+            "the scene is empty: give at least one fluid block, porous body or inflow",
         ));
     }
     let tol = 1e-9 * spacing.max(1.0);
@@ -374,6 +374,47 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                     format!("{field}.capillary_rise"),
                     "give either `adhesion` (α₀) or `capillary_rise`, not both",
                 ));
+            }
+        }
+        let elastic = b.kind == BodyKind::Elastic;
+        for (name, given) in [
+            ("youngs_modulus", b.youngs_modulus.is_some()),
+            ("poisson_ratio", b.poisson_ratio.is_some()),
+            ("pinned", b.pinned.is_some()),
+        ] {
+            if given && !elastic {
+                return Err(SceneError::invalid(
+                    format!("{field}.{name}"),
+                    "applies to `kind: \"elastic\"` bodies only",
+                ));
+            }
+        }
+        if elastic {
+            match b.youngs_modulus {
+                Some(e) => in_range(
+                    &format!("{field}.youngs_modulus"),
+                    e,
+                    1e-3,
+                    1e13,
+                    "in [1e-3, 1e13] Pa",
+                )?,
+                None => {
+                    return Err(SceneError::invalid(
+                        format!("{field}.youngs_modulus"),
+                        "is required for `kind: \"elastic\"` (Pa, > 0)",
+                    ))
+                }
+            }
+            if let Some(nu) = b.poisson_ratio {
+                if !(nu.is_finite() && (0.0..0.5).contains(&nu)) {
+                    return Err(SceneError::invalid(
+                        format!("{field}.poisson_ratio"),
+                        format!("must be in [0, 0.5) (got {nu})"),
+                    ));
+                }
+            }
+            if let Some(p) = &b.pinned {
+                box_corners(&format!("{field}.pinned"), &p.min, &p.max, dim, 0.0)?;
             }
         }
         shape(&format!("{field}.shape"), &b.shape, dim, spacing)?;

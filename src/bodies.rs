@@ -20,7 +20,7 @@
 
 use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector};
-use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame};
+use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame, SaturationResponse};
 use crate::model::implicit::{self, CgStats, CgWorkspace};
 use crate::particles::SolidParticles;
 use crate::scene::{Boundary, VelocitySolverSettings};
@@ -237,9 +237,20 @@ impl<const D: usize> ElasticBodies<D> {
         }
     }
 
+    /// Sets each elastic particle's response to saturation (Eq. 21–22).
+    pub fn set_response(&mut self, response: Vec<SaturationResponse>) {
+        self.solid.set_response(response);
+    }
+
     /// The elastic state (rest neighbourhoods, rotations, stresses).
     pub fn solid(&self) -> &ElasticSolid<D> {
         &self.solid
+    }
+
+    /// Current over rest volume of the elastic particles of `solid` (see [`ElasticSolid::volume_ratio`]).
+    pub fn volume_ratio(&self, solid: &SolidParticles<D>) -> Real {
+        let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
+        self.solid.volume_ratio(&x)
     }
 
     /// Kinetic energy `Σ ½ m v²` of the elastic particles.
@@ -265,6 +276,10 @@ impl<const D: usize> ElasticBodies<D> {
         dt: Real,
     ) -> CgStats {
         let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
+        if self.solid.responds_to_saturation() {
+            let s: Vec<Real> = self.index.iter().map(|&k| solid.saturation[k]).collect();
+            self.solid.set_saturation(&s);
+        }
         self.max_strain = self.solid.update(&x);
         self.solid.forces(&mut self.forces);
         for (e, &k) in self.index.iter().enumerate() {

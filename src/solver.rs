@@ -22,7 +22,7 @@ use crate::kernel::CubicSpline;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
-use crate::model::elasticity::Lame;
+use crate::model::elasticity::{Lame, SaturationResponse};
 use crate::model::{capillary, coupling, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
@@ -1251,12 +1251,18 @@ fn elastic_bodies<const D: usize>(
     let mut index = Vec::new();
     let mut lame = Vec::new();
     let mut held = Vec::new();
+    let mut response = Vec::new();
     for (k, &b) in solid.body.iter().enumerate() {
         let body = &scene.porous_bodies[b as usize];
         if body.kind != BodyKind::Elastic {
             continue;
         }
         index.push(k);
+        response.push(SaturationResponse {
+            bloating: body.bloating,
+            stiffness_change_lambda: body.stiffness_change_lambda,
+            stiffness_change_mu: body.stiffness_change_mu,
+        });
         lame.push(Lame::from_young_poisson(
             body.youngs_modulus.unwrap_or(0.0),
             body.poisson_ratio.unwrap_or(0.3),
@@ -1268,5 +1274,9 @@ fn elastic_bodies<const D: usize>(
             }),
         );
     }
-    (!index.is_empty()).then(|| ElasticBodies::new(solid, index, &lame, held, kernel))
+    (!index.is_empty()).then(|| {
+        let mut e = ElasticBodies::new(solid, index, &lame, held, kernel);
+        e.set_response(response);
+        e
+    })
 }

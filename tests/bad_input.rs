@@ -211,6 +211,16 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "porous_bodies[0].youngs_modulus",
         ),
         (
+            "bloating_on_fixed_body",
+            body(", \"bloating\": 0.1"),
+            "porous_bodies[0].bloating",
+        ),
+        (
+            "bloating_too_large",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"bloating\": 2"),
+            "porous_bodies[0].bloating",
+        ),
+        (
             "pinned_box_inverted",
             body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"pinned\": {\"min\": [0.3, 0.0], \"max\": [0.2, 0.1]}"),
             "porous_bodies[0].pinned",

@@ -21,6 +21,13 @@
 //! (rest neighbourhoods are symmetric). `E` is invariant under translations and rotations, so the force conserves
 //! linear and angular momentum, and a rigid motion produces neither stress nor force (both tested).
 //!
+//! **Saturation (Eq. 21–22).** With [`SaturationResponse`] per particle, [`ElasticSolid::set_saturation`]
+//! sets `λ(S) = max(1 + ζ_λ S, 10⁻³) λ`, `μ(S) = max(1 + ζ_μ S, 10⁻³) μ` (Eq. 22) and the bloating stress
+//! `σ^bloat = −β S (2μ(S) + D λ(S)) I` (Eq. 21), which enters the stress of the right-hand side only.
+//! **Our reading of Eq. 21's scale:** MODEL.md leaves the elastic factor open and the reference code uses `λ`
+//! alone, which vanishes for `ν = 0`; with `2μ + Dλ` the bloating parameter `β` is the linear swelling strain of a
+//! free body at saturation `S` (`ε = β S I` makes `σ = 0`), whatever the Poisson ratio (tested).
+//!
 //! **Implicit part.** With the rotations held for the step, `f` is linear in the positions: `f(x + Δt v) =
 //! f(x) + Δt K v` with `K v` the same sum for `Ṗ_k = R_k σ(sym(R_kᵀ Ḟ_k))`, `Ḟ_k = Σ_l V_l (v_l − v_k) g_klᵀ`.
 //! `K` is the negative Hessian of a convex quadratic energy, symmetric negative semi-definite, so the elastic term
@@ -59,6 +66,44 @@ impl Lame {
     }
 }
 
+/// How a particle's material responds to its saturation (Eq. 21–22); the default does not respond.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SaturationResponse {
+    /// `β_bloat`: linear swelling strain of a free body at saturation 1.
+    pub bloating: Real,
+    /// `ζ_λ` of Eq. 22.
+    pub stiffness_change_lambda: Real,
+    /// `ζ_μ` of Eq. 22.
+    pub stiffness_change_mu: Real,
+}
+
+impl SaturationResponse {
+    /// Smallest stiffness factor of Eq. 22 (relative to the dry value).
+    pub const MIN_STIFFNESS: Real = 1e-3;
+
+    /// True if saturation changes nothing.
+    pub fn is_inert(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// The Lamé parameters at saturation `s` (Eq. 22) for dry parameters `dry`.
+    pub fn lame(&self, dry: &Lame, s: Real) -> Lame {
+        Lame {
+            lambda: dry.lambda * (1.0 + self.stiffness_change_lambda * s).max(Self::MIN_STIFFNESS),
+            mu: dry.mu * (1.0 + self.stiffness_change_mu * s).max(Self::MIN_STIFFNESS),
+        }
+    }
+}
+
+/// `det m` in 2D or 3D (nalgebra's needs dimension bounds a const-generic `D` cannot state).
+pub fn determinant<const D: usize>(m: &Matrix<D>) -> Real {
+    match D {
+        2 => m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)],
+        3 => Matrix3::from_fn(|i, j| m[(i, j)]).determinant(),
+        _ => unreachable!("the solver runs in 2D and 3D only"),
+    }
+}
+
 /// The rotation of the polar decomposition of `f`, starting the iteration from `guess` (Müller et al. 2016, as
 /// implemented by nalgebra).
 pub fn polar_rotation<const D: usize>(f: &Matrix<D>, guess: &Matrix<D>) -> Matrix<D> {
@@ -85,7 +130,12 @@ pub fn polar_rotation<const D: usize>(f: &Matrix<D>, guess: &Matrix<D>) -> Matri
 #[derive(Clone, Debug)]
 pub struct ElasticSolid<const D: usize> {
     volume: Vec<Real>,
+    /// Current (saturation-dependent) and dry Lamé parameters, the response to saturation, and the bloating
+    /// pressure `β S (2μ + Dλ)` of the last [`set_saturation`](Self::set_saturation).
     lame: Vec<Lame>,
+    dry: Vec<Lame>,
+    response: Vec<SaturationResponse>,
+    bloating: Vec<Real>,
     /// CSR rest neighbourhoods: the neighbours of `k` are `neighbor[offset[k]..offset[k + 1]]`.
     offset: Vec<usize>,
     neighbor: Vec<u32>,
@@ -173,6 +223,9 @@ impl<const D: usize> ElasticSolid<D> {
         Self {
             volume: volume.to_vec(),
             lame: lame.to_vec(),
+            dry: lame.to_vec(),
+            response: vec![SaturationResponse::default(); n],
+            bloating: vec![0.0; n],
             offset,
             neighbor,
             reverse,
@@ -180,6 +233,27 @@ impl<const D: usize> ElasticSolid<D> {
             grad_sum,
             rotation: vec![Matrix::<D>::identity(); n],
             stress: vec![Matrix::<D>::zeros(); n],
+        }
+    }
+
+    /// Sets each particle's response to saturation (default: none).
+    pub fn set_response(&mut self, response: Vec<SaturationResponse>) {
+        assert_eq!(response.len(), self.len());
+        self.response = response;
+    }
+
+    /// True if some particle's material responds to saturation.
+    pub fn responds_to_saturation(&self) -> bool {
+        self.response.iter().any(|r| !r.is_inert())
+    }
+
+    /// Eq. 21–22 for saturations `s` (one per particle): the Lamé parameters and bloating pressures used from the
+    /// next [`update`](Self::update) on.
+    pub fn set_saturation(&mut self, s: &[Real]) {
+        for (k, &sk) in s.iter().enumerate().take(self.len()) {
+            let l = self.response[k].lame(&self.dry[k], sk);
+            self.bloating[k] = self.response[k].bloating * sk * (2.0 * l.mu + D as Real * l.lambda);
+            self.lame[k] = l;
         }
     }
 
@@ -207,6 +281,15 @@ impl<const D: usize> ElasticSolid<D> {
         f
     }
 
+    /// The volume-weighted mean of `det F_k` at positions `x`: the body's current volume over its rest volume.
+    pub fn volume_ratio(&self, x: &[Vector<D>]) -> Real {
+        let total: Real = self.volume.iter().sum();
+        (0..self.len())
+            .map(|k| self.volume[k] * determinant(&self.deformation_gradient(k, x)))
+            .sum::<Real>()
+            / total
+    }
+
     /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`. Returns the
     /// largest strain norm `‖ε_k‖`.
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
@@ -218,7 +301,9 @@ impl<const D: usize> ElasticSolid<D> {
                 let r = polar_rotation(&f, &self.rotation[k]);
                 let rt_f = r.transpose() * f;
                 let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
-                (r, r * self.lame[k].stress(&strain), strain.norm())
+                let sigma =
+                    self.lame[k].stress(&strain) - Matrix::<D>::identity() * self.bloating[k];
+                (r, r * sigma, strain.norm())
             })
             .collect();
         let mut largest: Real = 0.0;
@@ -571,6 +656,63 @@ mod tests {
     fn stiffness_is_the_symmetric_derivative_of_the_force_2d_3d() {
         stiffness_is_the_symmetric_derivative_of_the_force::<2>();
         stiffness_is_the_symmetric_derivative_of_the_force::<3>();
+    }
+
+    fn free_swelling_by_the_bloating_strain_is_stress_free<const D: usize>() {
+        let lame = Lame::from_young_poisson(1e5, 0.3);
+        let (x0, v) = block::<D>(5, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        let beta = 0.02;
+        s.set_response(vec![
+            SaturationResponse {
+                bloating: beta,
+                ..Default::default()
+            };
+            x0.len()
+        ]);
+        // Half saturated: free swelling strain β S = 0.01 per axis.
+        s.set_saturation(&vec![0.5; x0.len()]);
+        let x: Vec<Vector<D>> = x0.iter().map(|p| p * (1.0 + 0.5 * beta)).collect();
+        s.update(&x);
+        for k in 0..x.len() {
+            assert!(s.stress(k).norm() < 1e-9 * 1e5, "{}", s.stress(k));
+        }
+        // At the rest shape the same saturation pushes outwards: the bloating pressure β S (2μ + Dλ).
+        s.update(&x0);
+        let expected = -0.5 * beta * (2.0 * lame.mu + D as Real * lame.lambda);
+        for k in 0..x.len() {
+            assert!((s.stress(k)[(0, 0)] / expected - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn free_swelling_by_the_bloating_strain_is_stress_free_2d_3d() {
+        free_swelling_by_the_bloating_strain_is_stress_free::<2>();
+        free_swelling_by_the_bloating_strain_is_stress_free::<3>();
+    }
+
+    #[test]
+    fn stiffness_follows_saturation_and_is_clamped() {
+        let dry = Lame::from_young_poisson(1e5, 0.25);
+        let soft = SaturationResponse {
+            stiffness_change_mu: -0.5,
+            stiffness_change_lambda: -2.0,
+            ..Default::default()
+        };
+        let wet = soft.lame(&dry, 1.0);
+        assert!((wet.mu / dry.mu - 0.5).abs() < 1e-12);
+        assert!((wet.lambda / dry.lambda - SaturationResponse::MIN_STIFFNESS).abs() < 1e-12);
+        assert_eq!(soft.lame(&dry, 0.0), dry);
+        // Through the solid: a uniform stretch at S = 1 gives the softened Hooke stress.
+        let (x0, v) = block::<2>(4, 0.01);
+        let mut s = solid(&x0, &v, dry);
+        s.set_response(vec![soft; x0.len()]);
+        s.set_saturation(&vec![1.0; x0.len()]);
+        let e = 1e-3;
+        let x: Vec<Vector<2>> = x0.iter().map(|p| p * (1.0 + e)).collect();
+        s.update(&x);
+        let expected = (2.0 * wet.mu + 2.0 * wet.lambda) * e;
+        assert!((s.stress(0)[(0, 0)] / expected - 1.0).abs() < 1e-9);
     }
 
     #[test]

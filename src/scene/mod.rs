@@ -336,6 +336,15 @@ pub struct PorousBody {
     /// Elastic bodies: the body's particles inside this box are held in place (a clamp).
     #[serde(default)]
     pub pinned: Option<BoxShape>,
+    /// Elastic bodies: `β_bloat` of Eq. 21, the linear swelling strain of the free body when saturated (0: none).
+    #[serde(default)]
+    pub bloating: Real,
+    /// Elastic bodies: `ζ_λ` of Eq. 22, `λ(S) = (1 + ζ_λ S) λ` (clamped to ≥ 10⁻³ λ).
+    #[serde(default)]
+    pub stiffness_change_lambda: Real,
+    /// Elastic bodies: `ζ_μ` of Eq. 22, `μ(S) = (1 + ζ_μ S) μ` (clamped to ≥ 10⁻³ μ).
+    #[serde(default)]
+    pub stiffness_change_mu: Real,
 }
 
 impl PorousBody {
@@ -355,6 +364,9 @@ impl PorousBody {
             youngs_modulus: None,
             poisson_ratio: None,
             pinned: None,
+            bloating: 0.0,
+            stiffness_change_lambda: 0.0,
+            stiffness_change_mu: 0.0,
         }
     }
 }

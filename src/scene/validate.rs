@@ -381,6 +381,9 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ("youngs_modulus", b.youngs_modulus.is_some()),
             ("poisson_ratio", b.poisson_ratio.is_some()),
             ("pinned", b.pinned.is_some()),
+            ("bloating", b.bloating != 0.0),
+            ("stiffness_change_lambda", b.stiffness_change_lambda != 0.0),
+            ("stiffness_change_mu", b.stiffness_change_mu != 0.0),
         ] {
             if given && !elastic {
                 return Err(SceneError::invalid(
@@ -412,6 +415,19 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                         format!("must be in [0, 0.5) (got {nu})"),
                     ));
                 }
+            }
+            in_range(
+                &format!("{field}.bloating"),
+                b.bloating,
+                -0.5,
+                0.5,
+                "in [-0.5, 0.5] (a linear swelling strain)",
+            )?;
+            for (name, z) in [
+                ("stiffness_change_lambda", b.stiffness_change_lambda),
+                ("stiffness_change_mu", b.stiffness_change_mu),
+            ] {
+                in_range(&format!("{field}.{name}"), z, -1e3, 1e3, "in [-1000, 1000]")?;
             }
             if let Some(p) = &b.pinned {
                 box_corners(&format!("{field}.pinned"), &p.min, &p.max, dim, 0.0)?;

@@ -67,6 +67,53 @@ fn a_pinned_column_shortens_under_its_own_weight_as_linear_elasticity_predicts()
 }
 
 #[test]
+fn a_pinned_3d_column_shortens_under_its_own_weight_as_linear_elasticity_predicts() {
+    // The 2D check in 3D: a 0.06 × 0.06 × 0.3 m column (6 × 6 × 30 particles), the two lowest layers pinned.
+    let (r, height, young) = (0.005, 0.3, 2e5);
+    let scene = Scene::from_json(&format!(
+        r#"{{
+        "dim": 3, "particle_radius": {r}, "end_time": 1.5,
+        "time_step": {{"fixed": 0.001}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": 0.0}},
+        "fluid_blocks": [],
+        "velocity_solver": {{"tolerance": 1e-8, "max_iterations": 500}},
+        "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.1, 0.0], "max": [0.16, 0.16, {height}]}}}},
+            "porosity": 0.0, "solid_density": 1000.0, "kind": "elastic", "youngs_modulus": {young},
+            "poisson_ratio": 0.0, "pinned": {{"min": [0.1, 0.1, 0.0], "max": [0.16, 0.16, 0.02]}}}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.4], "open_top": true}}}}]
+    }}"#
+    ))
+    .unwrap();
+    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
+    let top: Vec<usize> = (0..sim.solid().len())
+        .filter(|&k| sim.solid().position[k][2] > height - 2.0 * r)
+        .collect();
+    let z0: Vec<Real> = top.iter().map(|&k| sim.solid().position[k][2]).collect();
+    let mut drops = Vec::new();
+    while sim.time() < 1.5 - 1e-9 {
+        sim.step().unwrap();
+        if sim.time() > 1.0 {
+            let s = sim.solid();
+            drops.push(
+                top.iter()
+                    .zip(&z0)
+                    .map(|(&k, z)| z - s.position[k][2])
+                    .sum::<Real>()
+                    / top.len() as Real,
+            );
+        }
+    }
+    let measured = drops.iter().sum::<Real>() / drops.len() as Real;
+    let l = height - 3.0 * r;
+    let z = l - r;
+    let expected = 1000.0 * 9.81 / young * (l * z - 0.5 * z * z);
+    assert!(
+        (measured / expected - 1.0).abs() < 0.10,
+        "3D top layer sank {measured} m, linear elasticity predicts {expected} m"
+    );
+}
+
+#[test]
 fn a_stiff_column_released_under_gravity_keeps_its_energy_bounded_for_ten_seconds() {
     // E = 5e6 Pa: axial wave speed 71 m/s, period 4L/c = 11 ms, eleven steps of 1 ms. Implicit Euler damps
     // the vibration (it never gains energy); the check is that nothing grows: no window of the last 9 s holds

@@ -137,6 +137,23 @@ fn check(path: &std::path::Path) -> ExitCode {
                 "    porous_bodies[{k}]: {} particles, porosity {}, solid density {} kg/m³, drag {} Pa·s, adhesion {} (falloff {}), volume {:.4e}",
                 b.particles, b.porosity, b.solid_density, b.drag, b.adhesion, b.adhesion_falloff, b.volume
             );
+            let spec = &scene.porous_bodies[k];
+            if let Some(e) = spec.youngs_modulus {
+                let pinned = sim.elastic().map_or(0, |el| {
+                    el.index
+                        .iter()
+                        .zip(&el.held)
+                        .filter(|(&s, &h)| h && sim.solid().body[s] as usize == k)
+                        .count()
+                });
+                println!(
+                    "      elastic: E {e:.4e} Pa, ν {}, {pinned} pinned particles, bloating {}, ζ_λ {}, ζ_μ {}",
+                    spec.poisson_ratio.unwrap_or(0.3),
+                    spec.bloating,
+                    spec.stiffness_change_lambda,
+                    spec.stiffness_change_mu
+                );
+            }
         }
         println!("  boundary particles: {}", sim.boundary().len());
         println!(

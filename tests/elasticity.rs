@@ -26,13 +26,14 @@ fn column_2d(r: Real, height: Real, young: Real, end: Real) -> Scene {
 }
 
 /// Mean vertical displacement of the particles of the top row and the kinetic energy, per step.
-fn run_column(scene: &Scene, height: Real) -> (Vec<Real>, Vec<Real>) {
-    let mut sim = Simulation::<2>::from_scene(scene).unwrap();
+fn run_column<const D: usize>(scene: &Scene, height: Real) -> (Vec<Real>, Vec<Real>) {
+    let up = D - 1;
+    let mut sim = Simulation::<D>::from_scene(scene).unwrap();
     let r = scene.particle_radius;
     let top: Vec<usize> = (0..sim.solid().len())
-        .filter(|&k| sim.solid().position[k][1] > height - 2.0 * r)
+        .filter(|&k| sim.solid().position[k][up] > height - 2.0 * r)
         .collect();
-    let y0: Vec<Real> = top.iter().map(|&k| sim.solid().position[k][1]).collect();
+    let y0: Vec<Real> = top.iter().map(|&k| sim.solid().position[k][up]).collect();
     let (mut drop, mut energy) = (Vec::new(), Vec::new());
     while sim.time() < scene.end_time - 1e-9 {
         let st = sim.step().unwrap();
@@ -40,7 +41,7 @@ fn run_column(scene: &Scene, height: Real) -> (Vec<Real>, Vec<Real>) {
         let mean = top
             .iter()
             .zip(&y0)
-            .map(|(&k, y)| y - s.position[k][1])
+            .map(|(&k, y)| y - s.position[k][up])
             .sum::<Real>()
             / top.len() as Real;
         drop.push(mean);
@@ -49,17 +50,22 @@ fn run_column(scene: &Scene, height: Real) -> (Vec<Real>, Vec<Real>) {
     (drop, energy)
 }
 
-#[test]
-fn a_pinned_column_shortens_under_its_own_weight_as_linear_elasticity_predicts() {
-    // Uniaxial stress ρ g (L − z) in a bar clamped at z = 0: u(z) = (ρ g / E)(L z − z²/2). The clamp is the top
-    // pinned row's centre (y = 3r), the free end the body's top; the measured row sits r below it.
-    let (r, height, young) = (0.005, 0.5, 4.905e5);
-    let (drop, _) = run_column(&column_2d(r, height, young, 2.0), height);
-    let tail = &drop[drop.len() - 500..];
-    let measured = tail.iter().sum::<Real>() / tail.len() as Real;
+/// Sinking of the top row (a distance r below the free end) of a bar of density 1000 kg/m³ and modulus `young`
+/// clamped at the centre of its top pinned row (y = 3r) under uniaxial stress `ρ g (L − z)`:
+/// `u(z) = (ρ g / E)(L z − z²/2)` with `L = height − 3r`, `z = L − r`.
+fn own_weight_shortening(young: Real, height: Real, r: Real) -> Real {
     let l = height - 3.0 * r;
     let z = l - r;
-    let expected = 1000.0 * 9.81 / young * (l * z - 0.5 * z * z);
+    1000.0 * 9.81 / young * (l * z - 0.5 * z * z)
+}
+
+#[test]
+fn a_pinned_column_shortens_under_its_own_weight_as_linear_elasticity_predicts() {
+    let (r, height, young) = (0.005, 0.5, 4.905e5);
+    let (drop, _) = run_column::<2>(&column_2d(r, height, young, 2.0), height);
+    let tail = &drop[drop.len() - 500..];
+    let measured = tail.iter().sum::<Real>() / tail.len() as Real;
+    let expected = own_weight_shortening(young, height, r);
     assert!(
         (measured / expected - 1.0).abs() < 0.10,
         "top row sank {measured} m, linear elasticity predicts {expected} m"
@@ -84,29 +90,10 @@ fn a_pinned_3d_column_shortens_under_its_own_weight_as_linear_elasticity_predict
     }}"#
     ))
     .unwrap();
-    let mut sim = Simulation::<3>::from_scene(&scene).unwrap();
-    let top: Vec<usize> = (0..sim.solid().len())
-        .filter(|&k| sim.solid().position[k][2] > height - 2.0 * r)
-        .collect();
-    let z0: Vec<Real> = top.iter().map(|&k| sim.solid().position[k][2]).collect();
-    let mut drops = Vec::new();
-    while sim.time() < 1.5 - 1e-9 {
-        sim.step().unwrap();
-        if sim.time() > 1.0 {
-            let s = sim.solid();
-            drops.push(
-                top.iter()
-                    .zip(&z0)
-                    .map(|(&k, z)| z - s.position[k][2])
-                    .sum::<Real>()
-                    / top.len() as Real,
-            );
-        }
-    }
-    let measured = drops.iter().sum::<Real>() / drops.len() as Real;
-    let l = height - 3.0 * r;
-    let z = l - r;
-    let expected = 1000.0 * 9.81 / young * (l * z - 0.5 * z * z);
+    let (drop, _) = run_column::<3>(&scene, height);
+    let tail = &drop[drop.len() - 500..];
+    let measured = tail.iter().sum::<Real>() / tail.len() as Real;
+    let expected = own_weight_shortening(young, height, r);
     assert!(
         (measured / expected - 1.0).abs() < 0.10,
         "3D top layer sank {measured} m, linear elasticity predicts {expected} m"
@@ -121,7 +108,7 @@ fn a_stiff_column_released_under_gravity_keeps_its_energy_bounded_for_ten_second
     let (r, height, young) = (0.005, 0.2, 5e6);
     let mut scene = column_2d(r, height, young, 10.0);
     scene.velocity_solver.tolerance = 1e-6;
-    let (drop, energy) = run_column(&scene, height);
+    let (drop, energy) = run_column::<2>(&scene, height);
     assert!(energy.iter().all(|e| e.is_finite()));
     let window = |k: usize| {
         energy[k * 1000..(k + 1) * 1000]
@@ -137,9 +124,7 @@ fn a_stiff_column_released_under_gravity_keeps_its_energy_bounded_for_ten_second
             window(k)
         );
     }
-    let l = height - 3.0 * r;
-    let z = l - r;
-    let expected = 1000.0 * 9.81 / young * (l * z - 0.5 * z * z);
+    let expected = own_weight_shortening(young, height, r);
     let last = *drop.last().unwrap();
     assert!(
         (last / expected - 1.0).abs() < 0.10,

@@ -23,7 +23,7 @@ use crate::math::{Matrix, Real, Vector};
 use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame, SaturationResponse};
 use crate::model::implicit::{self, CgStats, CgWorkspace};
 use crate::particles::SolidParticles;
-use crate::scene::{Boundary, VelocitySolverSettings};
+use crate::scene::{Boundary, BoxShape, TankShape, VelocitySolverSettings};
 
 /// A rigid body made of solid particles `first..first + offsets.len()`.
 #[derive(Clone, Debug)]
@@ -130,7 +130,7 @@ impl<const D: usize> RigidBody<D> {
         positions: &[Vector<D>],
         particle_forces: &[Vector<D>],
         damping: &[Real],
-        walls: &[Boundary],
+        walls: &[ContactWall<D>],
         radius: Real,
         dt: Real,
     ) {
@@ -158,8 +158,8 @@ impl<const D: usize> RigidBody<D> {
     }
 
     /// Moves the body out of the walls and removes its velocity into them (see the module docs).
-    fn resolve_contact(&mut self, walls: &[Boundary], radius: Real) {
-        let mut push = [0.0 as Real; 6];
+    fn resolve_contact(&mut self, walls: &[ContactWall<D>], radius: Real) {
+        let mut push = Push::default();
         for r0 in &self.offsets {
             wall_push(
                 &(self.center + self.rotation * r0),
@@ -242,6 +242,11 @@ impl<const D: usize> ElasticBodies<D> {
         self.solid.set_response(response);
     }
 
+    /// Sets each elastic particle's hourglass control strength (see [`ElasticSolid::set_hourglass`]).
+    pub fn set_hourglass(&mut self, alpha: Vec<Real>) {
+        self.solid.set_hourglass(alpha);
+    }
+
     /// The elastic state (rest neighbourhoods, rotations, stresses).
     pub fn solid(&self) -> &ElasticSolid<D> {
         &self.solid
@@ -270,7 +275,7 @@ impl<const D: usize> ElasticBodies<D> {
         fluid_force: &[Vector<D>],
         damping: &[Real],
         gravity: &Vector<D>,
-        walls: &[Boundary],
+        walls: &[ContactWall<D>],
         radius: Real,
         settings: &VelocitySolverSettings,
         dt: Real,
@@ -321,26 +326,90 @@ impl<const D: usize> ElasticBodies<D> {
     }
 }
 
-/// Raises `push` to the largest displacement a point at `x` needs to keep `radius` from every wall face: along
-/// `+e_d` in `push[d]` and along `−e_d` in `push[D + d]` (tanks: their inner faces, the top only if closed;
-/// obstacles: out along the axis of least penetration).
+/// A wall as the rigid and elastic bodies meet it: its shape at the end of the step and the velocity it moves
+/// with (zero for static walls, the path's velocity for a moving box).
+#[derive(Clone, Debug)]
+pub struct ContactWall<const D: usize> {
+    /// Its shape.
+    pub shape: ContactShape,
+    /// Its velocity during the step.
+    pub velocity: Vector<D>,
+}
+
+/// The shape of a [`ContactWall`].
+#[derive(Clone, Debug)]
+pub enum ContactShape {
+    /// A container: bodies stay inside its inner box.
+    Tank(TankShape),
+    /// An obstacle: bodies stay outside the box.
+    Obstacle(BoxShape),
+}
+
+impl<const D: usize> ContactWall<D> {
+    /// The scene's walls at the end of a step `[t, t + dt]`: moving boxes where their path puts them at `t + dt`,
+    /// with the path's mean velocity over the step.
+    pub fn at_end_of_step(walls: &[Boundary], t: Real, dt: Real) -> Vec<Self> {
+        walls
+            .iter()
+            .map(|w| match w {
+                Boundary::Tank(t) => ContactWall {
+                    shape: ContactShape::Tank(t.clone()),
+                    velocity: Vector::<D>::zeros(),
+                },
+                Boundary::Box(b) => ContactWall {
+                    shape: ContactShape::Obstacle(b.clone()),
+                    velocity: Vector::<D>::zeros(),
+                },
+                Boundary::MovingBox(m) => {
+                    let (a, b) = (m.offset(t), m.offset(t + dt));
+                    ContactWall {
+                        shape: ContactShape::Obstacle(m.at(t + dt)),
+                        velocity: Vector::<D>::from_fn(|d, _| (b[d] - a[d]) / dt),
+                    }
+                }
+            })
+            .collect()
+    }
+}
+
+/// The displacement a point (or a rigid body) needs to keep clear of the walls: along `+e_d` in `depth[d]` and
+/// along `−e_d` in `depth[D + d]`, and the velocity component along that direction of the wall that pushes
+/// furthest (the point may not move into the wall faster than the wall moves).
+#[derive(Clone, Copy, Debug, Default)]
+struct Push {
+    depth: [Real; 6],
+    speed: [Real; 6],
+}
+
+impl Push {
+    fn raise(&mut self, slot: usize, depth: Real, speed: Real) {
+        if depth > self.depth[slot] {
+            self.depth[slot] = depth;
+            self.speed[slot] = speed;
+        }
+    }
+}
+
+/// Raises `push` to the largest displacement a point at `x` needs to keep `radius` from every wall face (tanks:
+/// their inner faces, the top only if closed; obstacles: out along the axis of least penetration).
 fn wall_push<const D: usize>(
     x: &Vector<D>,
-    walls: &[Boundary],
+    walls: &[ContactWall<D>],
     radius: Real,
-    push: &mut [Real; 6],
+    push: &mut Push,
 ) {
     for wall in walls {
-        match wall {
-            Boundary::Tank(t) => {
+        let u = &wall.velocity;
+        match &wall.shape {
+            ContactShape::Tank(t) => {
                 for d in 0..D {
-                    push[d] = push[d].max(t.min[d] + radius - x[d]);
+                    push.raise(d, t.min[d] + radius - x[d], u[d]);
                     if !(t.open_top && d == D - 1) {
-                        push[D + d] = push[D + d].max(x[d] - (t.max[d] - radius));
+                        push.raise(D + d, x[d] - (t.max[d] - radius), -u[d]);
                     }
                 }
             }
-            Boundary::Box(b) => {
+            ContactShape::Obstacle(b) => {
                 let mut best: Option<(usize, Real, bool)> = None;
                 for d in 0..D {
                     let below = x[d] - (b.min[d] - radius);
@@ -359,26 +428,29 @@ fn wall_push<const D: usize>(
                     }
                 }
                 if let Some((d, depth, up)) = best {
-                    let slot = if up { d } else { D + d };
-                    push[slot] = push[slot].max(depth);
+                    if up {
+                        push.raise(d, depth, u[d]);
+                    } else {
+                        push.raise(D + d, depth, -u[d]);
+                    }
                 }
             }
         }
     }
 }
 
-/// Moves `x` by `push` (see [`wall_push`]) and removes the velocity into each face it was pushed from
-/// (inelastic, frictionless contact).
-fn apply_push<const D: usize>(push: &[Real; 6], x: &mut Vector<D>, v: &mut Vector<D>) {
+/// Moves `x` by `push` (see [`wall_push`]) and removes the velocity into each face it was pushed from beyond the
+/// face's own velocity (inelastic, frictionless contact).
+fn apply_push<const D: usize>(push: &Push, x: &mut Vector<D>, v: &mut Vector<D>) {
     for d in 0..D {
-        let (up, down) = (push[d], push[D + d]);
+        let (up, down) = (push.depth[d], push.depth[D + d]);
         if up > 0.0 {
             x[d] += up;
-            v[d] = v[d].max(0.0);
+            v[d] = v[d].max(push.speed[d]);
         }
         if down > 0.0 {
             x[d] -= down;
-            v[d] = v[d].min(0.0);
+            v[d] = v[d].min(-push.speed[D + d]);
         }
     }
 }
@@ -388,10 +460,10 @@ fn apply_push<const D: usize>(push: &[Real; 6], x: &mut Vector<D>, v: &mut Vecto
 pub fn keep_off_walls<const D: usize>(
     x: &mut Vector<D>,
     v: &mut Vector<D>,
-    walls: &[Boundary],
+    walls: &[ContactWall<D>],
     radius: Real,
 ) {
-    let mut push = [0.0 as Real; 6];
+    let mut push = Push::default();
     wall_push(x, walls, radius, &mut push);
     apply_push(&push, x, v);
 }
@@ -514,7 +586,6 @@ mod tests {
 
     #[test]
     fn a_body_falls_freely_and_lands_on_the_floor() {
-        use crate::scene::TankShape;
         let (x, m) = cloud::<2>();
         let x: Vec<Vector<2>> = x
             .iter()
@@ -523,11 +594,15 @@ mod tests {
         let mut body = RigidBody::<2>::new(0, &x, &m);
         let y0 = body.center[1];
         let g = Vector::<2>::new(0.0, -9.81);
-        let walls = [Boundary::Tank(TankShape {
-            min: vec![0.0, 0.0],
-            max: vec![1.0, 1.0],
-            open_top: true,
-        })];
+        let walls = ContactWall::<2>::at_end_of_step(
+            &[Boundary::Tank(TankShape {
+                min: vec![0.0, 0.0],
+                max: vec![1.0, 1.0],
+                open_top: true,
+            })],
+            0.0,
+            1e-3,
+        );
         let zero = vec![Vector::<2>::zeros(); x.len()];
         let dt = 1e-3;
         let mut pos = x.clone();

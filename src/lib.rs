@@ -9,7 +9,7 @@
 //! - [`scene`]: the JSON scene format, validation and sampling;
 //! - [`model`]: the physics (densities and saturation, porosity-aware IISPH pressure, implicit viscosity, drag and
 //!   capillary adhesion, the implicit operator of Eq. 23);
-//! - [`bodies`]: rigid porous bodies; [`sources`]: inflows and drains; [`solver`]: the time step; [`run`]: the loop
+//! - [`bodies`]: rigid and elastic porous bodies; [`kinematic`]: moving walls; [`sources`]: inflows and drains; [`solver`]: the time step; [`run`]: the loop
 //!   that feeds observers;
 //! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies;
 //!   [`analytic`]: the closed-form predictions they compare with.
@@ -29,6 +29,7 @@
 pub mod analytic;
 pub mod bodies;
 pub mod kernel;
+pub mod kinematic;
 pub mod math;
 pub mod model;
 pub mod neighbors;

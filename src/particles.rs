@@ -161,7 +161,7 @@ impl<const D: usize> SolidParticles<D> {
     }
 }
 
-/// Static boundary samples with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`.
+/// Wall samples (static, or moving with a kinematic wall) with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`.
 #[derive(Clone, Debug, Default)]
 pub struct BoundaryParticles<const D: usize> {
     /// Positions of the wall samples.
@@ -170,6 +170,8 @@ pub struct BoundaryParticles<const D: usize> {
     pub volume: Vec<Real>,
     /// Wall pressures from the last pressure solve (the walls are part of the pressure system).
     pub pressure: Vec<Real>,
+    /// Velocities (zero except for the samples of moving walls, see [`crate::kinematic`]).
+    pub velocity: Vec<Vector<D>>,
 }
 
 impl<const D: usize> BoundaryParticles<D> {

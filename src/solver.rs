@@ -17,12 +17,13 @@
 //! porous parts), so the saving is visible. The solver knows nothing of outputs: observers read [`Simulation`]'s
 //! state through its accessors and the returned statistics.
 
-use crate::bodies::{self, ElasticBodies, RigidBody};
+use crate::bodies::{self, ContactWall, ElasticBodies, RigidBody};
 use crate::kernel::CubicSpline;
+use crate::kinematic::MovingWall;
 use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
 };
-use crate::model::elasticity::{Lame, SaturationResponse};
+use crate::model::elasticity::{Lame, SaturationResponse, DEFAULT_HOURGLASS_CONTROL};
 use crate::model::{capillary, coupling, density, drag, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
@@ -223,8 +224,10 @@ pub struct Simulation<const D: usize> {
     rigid: Vec<(usize, RigidBody<D>)>,
     /// The elastic bodies' particles (`None` without elastic bodies: no elasticity solve).
     elastic: Option<ElasticBodies<D>>,
-    /// The scene's walls (for rigid-body contact).
+    /// The scene's walls (for the contact of rigid and elastic bodies).
     walls: Vec<Boundary>,
+    /// The walls that move along a path (kinematic boundaries), their samples in `boundary`.
+    moving_walls: Vec<MovingWall<D>>,
     /// `α₀` and `β_cap` per solid particle.
     solid_adhesion: Vec<Real>,
     solid_falloff: Vec<Real>,
@@ -261,11 +264,24 @@ impl<const D: usize> Simulation<D> {
         let gravity = vector_from_slice::<D>(&scene.gravity_components()).expect("validated");
         let rest_density = scene.fluid.rest_density;
 
-        let boundary_position =
+        let (boundary_position, wall_ranges) =
             scene::sample_boundaries::<D>(scene, scene::wall_offset(&kernel, r));
         let boundary_volume = density::boundary_volumes(&boundary_position, &kernel);
+        let moving_walls: Vec<MovingWall<D>> = scene
+            .boundaries
+            .iter()
+            .zip(wall_ranges)
+            .enumerate()
+            .filter_map(|(k, (wall, range))| match wall {
+                Boundary::MovingBox(m) => {
+                    Some(MovingWall::new(k, m.clone(), range, &boundary_position))
+                }
+                _ => None,
+            })
+            .collect();
         let boundary = BoundaryParticles {
             pressure: vec![0.0; boundary_position.len()],
+            velocity: vec![Vector::<D>::zeros(); boundary_position.len()],
             position: boundary_position,
             volume: boundary_volume,
         };
@@ -454,6 +470,7 @@ impl<const D: usize> Simulation<D> {
             rigid,
             elastic,
             walls: scene.boundaries.clone(),
+            moving_walls,
             solid_adhesion: solid
                 .body
                 .iter()
@@ -566,6 +583,28 @@ impl<const D: usize> Simulation<D> {
     /// Boundary samples (read-only).
     pub fn boundary(&self) -> &BoundaryParticles<D> {
         &self.boundary
+    }
+
+    /// The walls that move along a prescribed path (empty if all walls are static).
+    pub fn moving_walls(&self) -> &[MovingWall<D>] {
+        &self.moving_walls
+    }
+
+    /// Places the moving walls' samples for the step `[t, t + dt]` (see [`crate::kinematic`]) and rebuilds the
+    /// wall grid; nothing without moving walls.
+    fn move_walls(&mut self, dt: Real) {
+        if self.moving_walls.is_empty() {
+            return;
+        }
+        for wall in &self.moving_walls {
+            wall.place(
+                self.time,
+                dt,
+                &mut self.boundary.position,
+                &mut self.boundary.velocity,
+            );
+        }
+        self.boundary_grid = Grid::build(&self.boundary.position, self.kernel.support());
     }
 
     /// Simulated time.
@@ -1010,6 +1049,7 @@ impl<const D: usize> Simulation<D> {
     fn move_rigid_bodies(&mut self, dt: Real) {
         let g = self.settings.gravity;
         let r = self.settings.particle_radius;
+        let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
         for (_, body) in &mut self.rigid {
             let range = body.first..body.first + body.len();
             let forces: Vec<Vector<D>> = range
@@ -1026,7 +1066,7 @@ impl<const D: usize> Simulation<D> {
                 &self.solid.position[range.clone()],
                 &forces,
                 &self.solid_damping[range.clone()],
-                &self.walls,
+                &walls,
                 r,
                 dt,
             );
@@ -1041,6 +1081,7 @@ impl<const D: usize> Simulation<D> {
     /// Moves the elastic bodies by one implicit elasticity solve under gravity and the fluid's forces (see
     /// [`ElasticBodies`]); `None` without elastic bodies.
     fn move_elastic_bodies(&mut self, dt: Real) -> Option<implicit::CgStats> {
+        let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
         let elastic = self.elastic.as_mut()?;
         let forces: Vec<Vector<D>> = (0..self.solid.len())
             .map(|k| {
@@ -1054,7 +1095,7 @@ impl<const D: usize> Simulation<D> {
             &forces,
             &self.solid_damping,
             &self.settings.gravity,
-            &self.walls,
+            &walls,
             self.settings.particle_radius,
             &self.settings.velocity,
             dt,
@@ -1082,7 +1123,7 @@ impl<const D: usize> Simulation<D> {
                 from_fluid: &self.fluid_boundary,
                 to_fluid: &self.boundary_fluid,
                 volume: &self.boundary.volume,
-                velocity: None,
+                velocity: (!self.moving_walls.is_empty()).then_some(&self.boundary.velocity[..]),
                 eligible: None,
             },
             solids: pressure::StaticSamples {
@@ -1116,6 +1157,7 @@ impl<const D: usize> Simulation<D> {
         let t0 = Instant::now();
         self.porous_ms = 0.0;
         let dt = self.next_dt();
+        self.move_walls(dt);
         self.update_neighbors();
         let t1 = Instant::now();
         self.update_densities();
@@ -1252,6 +1294,7 @@ fn elastic_bodies<const D: usize>(
     let mut lame = Vec::new();
     let mut held = Vec::new();
     let mut response = Vec::new();
+    let mut hourglass = Vec::new();
     for (k, &b) in solid.body.iter().enumerate() {
         let body = &scene.porous_bodies[b as usize];
         if body.kind != BodyKind::Elastic {
@@ -1263,6 +1306,7 @@ fn elastic_bodies<const D: usize>(
             stiffness_change_lambda: body.stiffness_change_lambda,
             stiffness_change_mu: body.stiffness_change_mu,
         });
+        hourglass.push(body.hourglass_control.unwrap_or(DEFAULT_HOURGLASS_CONTROL));
         lame.push(Lame::from_young_poisson(
             body.youngs_modulus.unwrap_or(0.0),
             body.poisson_ratio.unwrap_or(0.3),
@@ -1277,6 +1321,7 @@ fn elastic_bodies<const D: usize>(
     (!index.is_empty()).then(|| {
         let mut e = ElasticBodies::new(solid, index, &lame, held, kernel);
         e.set_response(response);
+        e.set_hourglass(hourglass);
         e
     })
 }

@@ -226,6 +226,48 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "porous_bodies[0].pinned",
         ),
         (
+            "hourglass_control_negative",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"hourglass_control\": -1"),
+            "porous_bodies[0].hourglass_control",
+        ),
+        (
+            "hourglass_control_on_fixed_body",
+            body(", \"hourglass_control\": 1"),
+            "porous_bodies[0].hourglass_control",
+        ),
+        (
+            "moving_box_without_path",
+            variant(
+                "\"boundaries\": [",
+                "\"boundaries\": [{\"moving_box\": {\"min\": [0.0, 0.3], \"max\": [0.2, 0.35], \"path\": []}}, ",
+            ),
+            "boundaries[0].moving_box.path",
+        ),
+        (
+            "moving_box_path_back_in_time",
+            variant(
+                "\"boundaries\": [",
+                "\"boundaries\": [{\"moving_box\": {\"min\": [0.0, 0.3], \"max\": [0.2, 0.35], \"path\": [{\"time\": 1, \"offset\": [0, 0]}, {\"time\": 0.5, \"offset\": [0, -0.1]}]}}, ",
+            ),
+            "boundaries[0].moving_box.path[1].time",
+        ),
+        (
+            "moving_box_offset_wrong_dimension",
+            variant(
+                "\"boundaries\": [",
+                "\"boundaries\": [{\"moving_box\": {\"min\": [0.0, 0.3], \"max\": [0.2, 0.35], \"path\": [{\"time\": 0, \"offset\": [0, 0, 0]}]}}, ",
+            ),
+            "boundaries[0].moving_box.path[0].offset",
+        ),
+        (
+            "moving_box_over_the_fluid",
+            variant(
+                "\"boundaries\": [",
+                "\"boundaries\": [{\"moving_box\": {\"min\": [0.0, 0.1], \"max\": [0.2, 0.35], \"path\": [{\"time\": 0, \"offset\": [0, 0]}]}}, ",
+            ),
+            "fluid_blocks[0]",
+        ),
+        (
             "drag_and_permeability",
             body(", \"drag\": 5, \"permeability\": 1e-9"),
             "porous_bodies[0].permeability",

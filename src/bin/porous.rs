@@ -8,6 +8,7 @@
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use porous_sph::model::elasticity::DEFAULT_HOURGLASS_CONTROL;
 use porous_sph::output::{Recorder, RrdTarget, TableWriter};
 use porous_sph::run::{run, Observer, Outcome, RunError};
 use porous_sph::scene::Scene;
@@ -147,11 +148,13 @@ fn check(path: &std::path::Path) -> ExitCode {
                         .count()
                 });
                 println!(
-                    "      elastic: E {e:.4e} Pa, ν {}, {pinned} pinned particles, bloating {}, ζ_λ {}, ζ_μ {}",
+                    "      elastic: E {e:.4e} Pa, ν {}, {pinned} pinned particles, bloating {}, ζ_λ {}, ζ_μ {}, \
+                     hourglass control {}",
                     spec.poisson_ratio.unwrap_or(0.3),
                     spec.bloating,
                     spec.stiffness_change_lambda,
-                    spec.stiffness_change_mu
+                    spec.stiffness_change_mu,
+                    spec.hourglass_control.unwrap_or(DEFAULT_HOURGLASS_CONTROL),
                 );
             }
         }

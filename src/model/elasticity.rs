@@ -28,6 +28,21 @@
 //! alone, which vanishes for `ν = 0`; with `2μ + Dλ` the bloating parameter `β` is the linear swelling strain of a
 //! free body at saturation `S` (`ε = β S I` makes `σ = 0`), whatever the Poisson ratio (tested).
 //!
+//! **Hourglass control (zero-energy modes).** `F_k` sees only the affine part of the motion around `k`, so
+//! patterns that leave every `F_k` unchanged (alternating rows, for instance) cost no energy and grow wherever
+//! forces act on single particles (contact, pins): a block squeezed by a plate showed row spacings alternating
+//! 8.7 / 9.4 mm. After Ganzenmüller (2015) we penalise the part of each rest bond that `F_k` does not explain,
+//! `d_kl = x_l − x_k − F_k X_kl` (zero for every affine motion, invariant under rotations), with the energy
+//! ```text
+//! E_hg = ½ Σ_k Σ_l α μ_k c_kl |d_kl|²,   c_kl = V_k V_l W(X_kl) / |X_kl|²
+//! ```
+//! (our form: a quadratic energy rather than Ganzenmüller's projected force, so that its force `−∂E_hg/∂x` is
+//! linear in `x`, conserves linear and angular momentum, and its Hessian is constant and exactly part of `K`
+//! below; `μ_k` follows Eq. 22). `α` is the scene's `hourglass_control` ([`DEFAULT_HOURGLASS_CONTROL`]): on the
+//! squeezed block α = 5 leaves a non-affine residual of 0.22 % of the spacing in the interior against 1.76 %
+//! without, and changes neither the own-weight column nor the swelling and softening checks beyond their
+//! tolerances (tests). It does not touch affine deformations at all (tested), but stiffens curvature slightly.
+//!
 //! **Implicit part.** With the rotations held for the step, `f` is linear in the positions: `f(x + Δt v) =
 //! f(x) + Δt K v` with `K v` the same sum for `Ṗ_k = R_k σ(sym(R_kᵀ Ḟ_k))`, `Ḟ_k = Σ_l V_l (v_l − v_k) g_klᵀ`.
 //! `K` is the negative Hessian of a convex quadratic energy, symmetric negative semi-definite, so the elastic term
@@ -126,6 +141,10 @@ pub fn polar_rotation<const D: usize>(f: &Matrix<D>, guess: &Matrix<D>) -> Matri
     }
 }
 
+/// Default hourglass control strength `α` (scene field `hourglass_control`), chosen by measurement (see the
+/// module docs).
+pub const DEFAULT_HOURGLASS_CONTROL: Real = 5.0;
+
 /// The elastic particles of all elastic bodies: rest state, rotations and stresses.
 #[derive(Clone, Debug)]
 pub struct ElasticSolid<const D: usize> {
@@ -149,6 +168,16 @@ pub struct ElasticSolid<const D: usize> {
     rotation: Vec<Matrix<D>>,
     /// Stresses `P_k = R_k σ_k` of the last update.
     stress: Vec<Matrix<D>>,
+    /// Rest offsets `X_kl = X_l − X_k` per slot.
+    rest_offset: Vec<Vector<D>>,
+    /// Hourglass weights `c_kl = V_k V_l W(X_kl) / |X_kl|²` per slot (0 for `l = k`).
+    hourglass_weight: Vec<Real>,
+    /// Hourglass control strength `α_k` per particle (see the module docs; all 0: no hourglass term).
+    hourglass: Vec<Real>,
+    /// The hourglass energy's Hessian diagonal (a multiple of `I`) per particle.
+    hourglass_diagonal: Vec<Real>,
+    /// Hourglass forces at the positions of the last update.
+    hourglass_force: Vec<Vector<D>>,
 }
 
 impl<const D: usize> ElasticSolid<D> {
@@ -220,6 +249,23 @@ impl<const D: usize> ElasticSolid<D> {
                     .sum()
             })
             .collect();
+        let slot_owner: Vec<usize> = (0..n)
+            .flat_map(|k| std::iter::repeat_n(k, offset[k + 1] - offset[k]))
+            .collect();
+        let rest_offset: Vec<Vector<D>> = (0..neighbor.len())
+            .map(|s| rest[neighbor[s] as usize] - rest[slot_owner[s]])
+            .collect();
+        let hourglass_weight = (0..neighbor.len())
+            .map(|s| {
+                let x = &rest_offset[s];
+                let d2 = x.norm_squared();
+                if d2 > 0.0 {
+                    volume[slot_owner[s]] * volume[neighbor[s] as usize] * kernel.w(x) / d2
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         Self {
             volume: volume.to_vec(),
             lame: lame.to_vec(),
@@ -233,7 +279,117 @@ impl<const D: usize> ElasticSolid<D> {
             grad_sum,
             rotation: vec![Matrix::<D>::identity(); n],
             stress: vec![Matrix::<D>::zeros(); n],
+            rest_offset,
+            hourglass_weight,
+            hourglass: vec![0.0; n],
+            hourglass_diagonal: vec![0.0; n],
+            hourglass_force: vec![Vector::<D>::zeros(); n],
         }
+    }
+
+    /// Sets the hourglass control strength `α_k` of each particle (default 0: none; see the module docs).
+    pub fn set_hourglass(&mut self, alpha: Vec<Real>) {
+        assert_eq!(alpha.len(), self.len());
+        assert!(alpha.iter().all(|a| a.is_finite() && *a >= 0.0));
+        self.hourglass = alpha;
+        self.update_hourglass_diagonal();
+    }
+
+    fn has_hourglass(&self) -> bool {
+        self.hourglass.iter().any(|&a| a > 0.0)
+    }
+
+    /// The hourglass weight `α_k μ_k c_kl` of slot `s` of particle `k`.
+    fn hourglass_coefficient(&self, k: usize, s: usize) -> Real {
+        self.hourglass[k] * self.lame[k].mu * self.hourglass_weight[s]
+    }
+
+    /// `∂²E_hg/∂x_j²` per particle: `Σ_kl α_k μ_k c_kl s_kl,j²` with `s_kl,j` the coefficient of `x_j` in
+    /// `d_kl` (module docs). Once per change of `α` or `μ`, `O(N n²)` for `n` neighbours.
+    fn update_hourglass_diagonal(&mut self) {
+        let mut diag = vec![0.0; self.len()];
+        if self.has_hourglass() {
+            for k in 0..self.len() {
+                for s in self.slots(k) {
+                    let c = self.hourglass_coefficient(k, s);
+                    if c == 0.0 {
+                        continue;
+                    }
+                    let x = &self.rest_offset[s];
+                    let l = self.neighbor[s] as usize;
+                    let own = -1.0 + self.grad_sum[k].dot(x);
+                    diag[k] += c * own * own;
+                    for m_slot in self.slots(k) {
+                        let m = self.neighbor[m_slot] as usize;
+                        if m == k {
+                            continue;
+                        }
+                        let delta = if m == l { 1.0 } else { 0.0 };
+                        let sm = delta - self.volume[m] * self.grad[m_slot].dot(x);
+                        diag[m] += c * sm * sm;
+                    }
+                }
+            }
+        }
+        self.hourglass_diagonal = diag;
+    }
+
+    /// The hourglass energy `E_hg = ½ Σ_k Σ_l α_k μ_k c_kl |d_kl|²` at positions `x` (module docs).
+    pub fn hourglass_energy(&self, x: &[Vector<D>]) -> Real {
+        (0..self.len())
+            .map(|k| {
+                let f = self.deformation_gradient(k, x);
+                self.slots(k)
+                    .map(|s| {
+                        let l = self.neighbor[s] as usize;
+                        let d = x[l] - x[k] - f * self.rest_offset[s];
+                        0.5 * self.hourglass_coefficient(k, s) * d.norm_squared()
+                    })
+                    .sum::<Real>()
+            })
+            .sum()
+    }
+
+    /// `out = ∂E_hg/∂u` for a field `u` (positions, or velocities for the rate): with
+    /// `w_kl = α_k μ_k c_kl d_kl(u)` and `B_k = Σ_l w_kl X_klᵀ`,
+    /// `∂E_hg/∂u_j = Σ_{k ∈ N(j)} (w_kj − V_j B_k g_kj) − Σ_l w_jl + B_j Σ_l V_l g_jl`.
+    fn hourglass_gradient(&self, u: &[Vector<D>], out: &mut [Vector<D>]) {
+        let per_particle: Vec<(Vec<Vector<D>>, Matrix<D>)> = (0..self.len())
+            .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .map(|k| {
+                let f = self.deformation_gradient(k, u);
+                let mut b = Matrix::<D>::zeros();
+                let w: Vec<Vector<D>> = self
+                    .slots(k)
+                    .map(|s| {
+                        let l = self.neighbor[s] as usize;
+                        let x = &self.rest_offset[s];
+                        let w = (u[l] - u[k] - f * x) * self.hourglass_coefficient(k, s);
+                        b += w * x.transpose();
+                        w
+                    })
+                    .collect();
+                (w, b)
+            })
+            .collect();
+        let w: Vec<Vector<D>> = per_particle
+            .iter()
+            .flat_map(|(w, _)| w.iter().copied())
+            .collect();
+        let b: Vec<Matrix<D>> = per_particle.iter().map(|(_, b)| *b).collect();
+        out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .enumerate()
+            .for_each(|(j, o)| {
+                let mut g = b[j] * self.grad_sum[j];
+                for s in self.slots(j) {
+                    let l = self.neighbor[s] as usize;
+                    let back = self.reverse[s] as usize;
+                    g += w[back] - b[l] * self.grad[back] * self.volume[j] - w[s];
+                }
+                *o = g;
+            });
     }
 
     /// Sets each particle's response to saturation (default: none).
@@ -254,6 +410,9 @@ impl<const D: usize> ElasticSolid<D> {
             let l = self.response[k].lame(&self.dry[k], sk);
             self.bloating[k] = self.response[k].bloating * sk * (2.0 * l.mu + D as Real * l.lambda);
             self.lame[k] = l;
+        }
+        if self.has_hourglass() {
+            self.update_hourglass_diagonal();
         }
     }
 
@@ -312,6 +471,13 @@ impl<const D: usize> ElasticSolid<D> {
             self.stress[k] = p;
             largest = largest.max(e);
         }
+        if self.has_hourglass() {
+            let mut g = vec![Vector::<D>::zeros(); self.len()];
+            self.hourglass_gradient(x, &mut g);
+            for (f, g) in self.hourglass_force.iter_mut().zip(g) {
+                *f = -g;
+            }
+        }
         largest
     }
 
@@ -339,6 +505,11 @@ impl<const D: usize> ElasticSolid<D> {
     /// The elastic forces `f(x)` for the stresses of the last [`update`](Self::update).
     pub fn forces(&self, out: &mut [Vector<D>]) {
         self.divergence(&self.stress, out);
+        if self.has_hourglass() {
+            for (o, f) in out.iter_mut().zip(&self.hourglass_force) {
+                *o += f;
+            }
+        }
     }
 
     /// `out += K v`: the change of the forces per unit displacement `v`, with the rotations of the last update held.
@@ -354,6 +525,13 @@ impl<const D: usize> ElasticSolid<D> {
             .collect();
         let mut kv = vec![Vector::<D>::zeros(); self.len()];
         self.divergence(&rate, &mut kv);
+        if self.has_hourglass() {
+            let mut g = vec![Vector::<D>::zeros(); self.len()];
+            self.hourglass_gradient(v, &mut g);
+            for (k, g) in kv.iter_mut().zip(g) {
+                *k -= g;
+            }
+        }
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(kv)
@@ -384,7 +562,8 @@ impl<const D: usize> ElasticSolid<D> {
                         block(&self.lame[l], &self.rotation[l], &self.grad[back]) * self.volume[l];
                 }
                 let own = block(&self.lame[m], &self.rotation[m], &self.grad_sum[m]);
-                *o -= (own + neighbours * self.volume[m]) * self.volume[m];
+                *o -= (own + neighbours * self.volume[m]) * self.volume[m]
+                    + Matrix::<D>::identity() * self.hourglass_diagonal[m];
             });
     }
 }
@@ -581,10 +760,11 @@ mod tests {
         forces_conserve_momentum::<3>();
     }
 
-    fn stiffness_is_the_symmetric_derivative_of_the_force<const D: usize>() {
+    fn stiffness_is_the_symmetric_derivative_of_the_force<const D: usize>(hourglass: Real) {
         let lame = Lame::from_young_poisson(1e6, 0.3);
         let (x0, v) = block::<D>(5, 0.01);
         let mut s = solid(&x0, &v, lame);
+        s.set_hourglass(vec![hourglass; x0.len()]);
         let x = deformed(&x0, 1e-3);
         s.update(&x);
         let n = x.len();
@@ -623,6 +803,9 @@ mod tests {
             })
             .collect();
         held.stress = stress;
+        let mut g = vec![Vector::<D>::zeros(); n];
+        held.hourglass_gradient(&xh, &mut g);
+        held.hourglass_force = g.iter().map(|g| -g).collect();
         let mut f1 = vec![Vector::<D>::zeros(); n];
         held.forces(&mut f1);
         for k in 0..n {
@@ -654,8 +837,57 @@ mod tests {
 
     #[test]
     fn stiffness_is_the_symmetric_derivative_of_the_force_2d_3d() {
-        stiffness_is_the_symmetric_derivative_of_the_force::<2>();
-        stiffness_is_the_symmetric_derivative_of_the_force::<3>();
+        for hourglass in [0.0, 2.0] {
+            stiffness_is_the_symmetric_derivative_of_the_force::<2>(hourglass);
+            stiffness_is_the_symmetric_derivative_of_the_force::<3>(hourglass);
+        }
+    }
+
+    fn hourglass_term_vanishes_on_affine_motion_and_is_the_energy_gradient<const D: usize>() {
+        let lame = Lame::from_young_poisson(1e6, 0.3);
+        let (x0, v) = block::<D>(5, 0.01);
+        let mut s = solid(&x0, &v, lame);
+        s.set_hourglass(vec![1.0; x0.len()]);
+        let n = x0.len();
+        // Affine (rotation, stretch and shear, translation): no hourglass energy or force.
+        let a = rotation::<D>(0.4) * Matrix::<D>::from_fn(|i, j| if i == j { 1.1 } else { 0.05 });
+        let x: Vec<Vector<D>> = x0
+            .iter()
+            .map(|p| a * p + Vector::<D>::repeat(0.3))
+            .collect();
+        let mut g = vec![Vector::<D>::zeros(); n];
+        s.hourglass_gradient(&x, &mut g);
+        let scale = 1e6 * v[0] / 0.02; // μ V / spacing, the force of a unit strain
+        assert!(s.hourglass_energy(&x) < 1e-20 * scale);
+        assert!(
+            g.iter().all(|g| g.norm() < 1e-9 * scale),
+            "affine motion feels {:?}",
+            g[0]
+        );
+        // A non-affine displacement: the gradient is the derivative of the energy.
+        let x = deformed(&x0, 1e-3);
+        assert!(s.hourglass_energy(&x) > 0.0);
+        s.hourglass_gradient(&x, &mut g);
+        let h = 1e-7;
+        for k in [0, n / 3, n - 1] {
+            for d in 0..D {
+                let (mut xp, mut xm) = (x.clone(), x.clone());
+                xp[k][d] += h;
+                xm[k][d] -= h;
+                let fd = (s.hourglass_energy(&xp) - s.hourglass_energy(&xm)) / (2.0 * h);
+                assert!(
+                    (fd - g[k][d]).abs() < 1e-6 * g[k].norm().max(1e-3 * scale),
+                    "particle {k} axis {d}: {fd} vs {}",
+                    g[k][d]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn hourglass_term_vanishes_on_affine_motion_and_is_the_energy_gradient_2d_3d() {
+        hourglass_term_vanishes_on_affine_motion_and_is_the_energy_gradient::<2>();
+        hourglass_term_vanishes_on_affine_motion_and_is_the_energy_gradient::<3>();
     }
 
     fn free_swelling_by_the_bloating_strain_is_stress_free<const D: usize>() {

@@ -6,6 +6,7 @@
 //! | path                             | content                                                        |
 //! |----------------------------------|----------------------------------------------------------------|
 //! | `boundary`                       | static wall samples, grey, logged once per case                |
+//! | `moving_walls`                   | samples of the walls that move along a path, every frame, dark grey |
 //! | `fluid`                          | fluid particles every frame interval, coloured by density      |
 //! | `solid`                          | porous solid particles every frame, yellow (dry) → red (saturated) |
 //! | `solver/pressure/iterations`     | pressure (IISPH) iterations per step                           |
@@ -67,6 +68,8 @@ const SIM_TIME: &str = "sim_time";
 const STEP: &str = "step";
 
 const BOUNDARY_COLOR: [u8; 3] = [150, 150, 150];
+/// Colour of the samples of moving walls (darker than the static ones).
+const MOVING_WALL_COLOR: [u8; 3] = [90, 90, 110];
 /// Radius of wall samples in 3D views, in particle radii: small dots, so that the walls do not hide the fluid
 /// (Rerun draws translucent points dark and still occluding, so transparency is no way out).
 const BOUNDARY_RADIUS_3D: f32 = 0.25;
@@ -457,6 +460,24 @@ impl Recorder {
         rec: &RecordingStream,
         sim: &Simulation<D>,
     ) -> anyhow::Result<()> {
+        let moving = sim.moving_walls();
+        if !moving.is_empty() {
+            let x: Vec<Vector<D>> = moving
+                .iter()
+                .flat_map(|w| w.positions_at(sim.time()))
+                .collect();
+            let r = sim.settings().particle_radius as f32;
+            let c = MOVING_WALL_COLOR;
+            log_points(
+                rec,
+                &self.entity("moving_walls"),
+                &x,
+                [Color::from_rgb(c[0], c[1], c[2])],
+                if D == 3 { BOUNDARY_RADIUS_3D * r } else { r },
+                BOUNDARY_DRAW_ORDER,
+                false,
+            )?;
+        }
         let solid = sim.solid();
         if !solid.is_empty() {
             let colors = solid.saturation.iter().map(|&s| {
@@ -562,10 +583,19 @@ impl<const D: usize> Observer<D> for Recorder {
         // In 3D, walls of full-size samples would hide the fluid behind them: draw them as small dots there.
         let boundary_radius = if D == 3 { BOUNDARY_RADIUS_3D * r } else { r };
         let grey = Color::from_rgb(BOUNDARY_COLOR[0], BOUNDARY_COLOR[1], BOUNDARY_COLOR[2]);
+        let moving = sim.moving_walls();
+        let still: Vec<Vector<D>> = if moving.is_empty() {
+            boundary.position.clone()
+        } else {
+            (0..boundary.len())
+                .filter(|&k| !moving.iter().any(|w| w.range.contains(&k)))
+                .map(|k| boundary.position[k])
+                .collect()
+        };
         log_points(
             rec,
             &self.entity("boundary"),
-            &boundary.position,
+            &still,
             [grey],
             boundary_radius,
             BOUNDARY_DRAW_ORDER,

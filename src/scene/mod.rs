@@ -216,6 +216,77 @@ pub enum Boundary {
     Tank(TankShape),
     /// A solid obstacle filling `[min, max]` (walls sampled inside it); fluid stays outside.
     Box(BoxShape),
+    /// A solid obstacle like `box` that moves along a prescribed path (a kinematic boundary, e.g. a plate that
+    /// squeezes a sponge): it fills `[min + o(t), max + o(t)]` with the offset `o(t)` of its path.
+    MovingBox(MovingBox),
+}
+
+impl Boundary {
+    /// The region a solid obstacle fills at time `t` (`None` for tanks): a `box`, or a `moving_box` at its
+    /// path's offset.
+    pub fn obstacle_at(&self, t: Real) -> Option<BoxShape> {
+        match self {
+            Boundary::Tank(_) => None,
+            Boundary::Box(b) => Some(b.clone()),
+            Boundary::MovingBox(m) => Some(m.at(t)),
+        }
+    }
+}
+
+/// A box obstacle moving along `path` (see [`Boundary::MovingBox`]).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MovingBox {
+    /// Lower corner at offset zero.
+    pub min: Vec<Real>,
+    /// Upper corner at offset zero.
+    pub max: Vec<Real>,
+    /// Keyframes of the offset, in increasing time (at least one). The offset is linear between keyframes and
+    /// held before the first and after the last, so a constant velocity `v` from `t₀` to `t₁` is
+    /// `[{"time": t₀, "offset": [0, …]}, {"time": t₁, "offset": v (t₁ − t₀)}]`.
+    pub path: Vec<Keyframe>,
+}
+
+impl MovingBox {
+    /// The offset of the path at time `t`, `D = min.len()` components.
+    pub fn offset(&self, t: Real) -> Vec<Real> {
+        let dim = self.min.len();
+        let p = &self.path;
+        let Some(first) = p.first() else {
+            return vec![0.0; dim];
+        };
+        if t <= first.time {
+            return first.offset.clone();
+        }
+        for w in p.windows(2) {
+            if t <= w[1].time {
+                let s = (t - w[0].time) / (w[1].time - w[0].time);
+                return (0..dim)
+                    .map(|d| w[0].offset[d] + s * (w[1].offset[d] - w[0].offset[d]))
+                    .collect();
+            }
+        }
+        p[p.len() - 1].offset.clone()
+    }
+
+    /// The box it fills at time `t`.
+    pub fn at(&self, t: Real) -> BoxShape {
+        let o = self.offset(t);
+        BoxShape {
+            min: self.min.iter().zip(&o).map(|(a, b)| a + b).collect(),
+            max: self.max.iter().zip(&o).map(|(a, b)| a + b).collect(),
+        }
+    }
+}
+
+/// A point of a [`MovingBox`]'s path.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Keyframe {
+    /// Time in seconds.
+    pub time: Real,
+    /// Offset of the box from its `min`/`max` at this time, in metres.
+    pub offset: Vec<Real>,
 }
 
 /// A constant-head inflow: fluid is added in the box `[min, max]` whenever its free surface there is below `level`
@@ -345,6 +416,11 @@ pub struct PorousBody {
     /// Elastic bodies: `ζ_μ` of Eq. 22, `μ(S) = (1 + ζ_μ S) μ` (clamped to ≥ 10⁻³ μ).
     #[serde(default)]
     pub stiffness_change_mu: Real,
+    /// Elastic bodies: hourglass control strength `α` in [0, 100] (default
+    /// [`DEFAULT_HOURGLASS_CONTROL`](crate::model::elasticity::DEFAULT_HOURGLASS_CONTROL); 0 turns it off), the
+    /// penalty on the non-affine part of the motion that keeps zero-energy modes out (`model::elasticity`).
+    #[serde(default)]
+    pub hourglass_control: Option<Real>,
 }
 
 impl PorousBody {
@@ -367,6 +443,7 @@ impl PorousBody {
             bloating: 0.0,
             stiffness_change_lambda: 0.0,
             stiffness_change_mu: 0.0,
+            hourglass_control: None,
         }
     }
 }

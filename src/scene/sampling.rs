@@ -300,14 +300,20 @@ impl Shape {
     }
 }
 
-/// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`]);
-/// volumes are computed by the solver (Akinci et al. 2012).
-pub fn sample_boundaries<const D: usize>(scene: &Scene, offset: Real) -> Vec<Vector<D>> {
+/// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`]),
+/// and the range of samples of each wall in scene order; volumes are computed by the solver (Akinci et al. 2012).
+/// Moving boxes are sampled where their path puts them at `t = 0`.
+pub fn sample_boundaries<const D: usize>(
+    scene: &Scene,
+    offset: Real,
+) -> (Vec<Vector<D>>, Vec<std::ops::Range<usize>>) {
     let r = scene.particle_radius;
     let thickness = BOUNDARY_LAYERS as Real * 2.0 * r;
     let mut out = Vec::new();
-    for b in &scene.boundaries {
-        match b {
+    let mut ranges = Vec::new();
+    for wall in &scene.boundaries {
+        let start = out.len();
+        match wall {
             Boundary::Tank(t) => {
                 // The lattice of the expanded box, keeping the points outside the inner box.
                 let lo: Vec<Real> = t.min.iter().map(|x| x - thickness).collect();
@@ -328,8 +334,9 @@ pub fn sample_boundaries<const D: usize>(scene: &Scene, offset: Real) -> Vec<Vec
                     }
                 });
             }
-            Boundary::Box(b) => {
+            Boundary::Box(_) | Boundary::MovingBox(_) => {
                 // A shell of the given thickness inside the obstacle (its core never touches fluid).
+                let b = wall.obstacle_at(0.0).expect("an obstacle");
                 lattice::<D>(&b.min, &b.max, r, |mut x| {
                     if (0..D).any(|d| x[d] - b.min[d] < thickness || b.max[d] - x[d] < thickness) {
                         for d in 0..D {
@@ -344,8 +351,9 @@ pub fn sample_boundaries<const D: usize>(scene: &Scene, offset: Real) -> Vec<Vec
                 });
             }
         }
+        ranges.push(start..out.len());
     }
-    out
+    (out, ranges)
 }
 
 #[cfg(test)]

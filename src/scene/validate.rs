@@ -1,6 +1,6 @@
 //! Range checks for every scene value, each error naming the field and the allowed range.
 
-use super::{BodyKind, Boundary, Scene, SceneError, Shape, TimeStep};
+use super::{BodyKind, Boundary, Keyframe, Scene, SceneError, Shape, TimeStep};
 use crate::math::Real;
 
 /// Largest number of particles a scene may create (a guard against a radius typo that would exhaust memory).
@@ -66,6 +66,50 @@ fn box_corners(
         }
     }
     Ok(())
+}
+
+/// Checks a moving box's path: at least one keyframe, times finite, non-negative and strictly increasing, offsets
+/// finite with `dim` components.
+fn path(field: &str, path: &[Keyframe], dim: usize) -> Result<(), SceneError> {
+    if path.is_empty() {
+        return Err(SceneError::invalid(
+            field,
+            "needs at least one keyframe {\"time\": t, \"offset\": [...]}",
+        ));
+    }
+    let mut last = None;
+    for (k, p) in path.iter().enumerate() {
+        let f = format!("{field}[{k}].time");
+        if !(p.time.is_finite() && p.time >= 0.0) {
+            return Err(SceneError::invalid(
+                f,
+                format!("must be finite and >= 0 (got {})", p.time),
+            ));
+        }
+        if let Some(t) = last {
+            if p.time <= t {
+                return Err(SceneError::invalid(
+                    f,
+                    format!(
+                        "must exceed the previous keyframe's time {t} (got {})",
+                        p.time
+                    ),
+                ));
+            }
+        }
+        last = Some(p.time);
+        vector(&format!("{field}[{k}].offset"), &p.offset, dim)?;
+    }
+    Ok(())
+}
+
+/// The scene name of an obstacle's kind, for messages.
+fn obstacle_kind(b: &Boundary) -> &'static str {
+    match b {
+        Boundary::Tank(_) => "tank",
+        Boundary::Box(_) => "box",
+        Boundary::MovingBox(_) => "moving_box",
+    }
 }
 
 fn inside(min: &[Real], max: &[Real], outer_min: &[Real], outer_max: &[Real], tol: Real) -> bool {
@@ -248,8 +292,12 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         let (field, min, max) = match b {
             Boundary::Tank(t) => (format!("boundaries[{k}].tank"), &t.min, &t.max),
             Boundary::Box(b) => (format!("boundaries[{k}].box"), &b.min, &b.max),
+            Boundary::MovingBox(m) => (format!("boundaries[{k}].moving_box"), &m.min, &m.max),
         };
         box_corners(&field, min, max, dim, spacing)?;
+        if let Boundary::MovingBox(m) = b {
+            path(&format!("{field}.path"), &m.path, dim)?;
+        }
         let wall = 2.0 * super::BOUNDARY_LAYERS as Real * spacing;
         let cells: f64 = (0..dim)
             .map(|d| (max[d] - min[d] + wall) / spacing + 1.0)
@@ -301,14 +349,16 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 ),
             ));
         }
-        for (j, o) in s.boundaries.iter().enumerate() {
-            if let Boundary::Box(o) = o {
+        for (j, w) in s.boundaries.iter().enumerate() {
+            if let Some(o) = w.obstacle_at(0.0) {
                 if overlaps(&b.min, &b.max, &o.min, &o.max, tol) {
                     return Err(SceneError::invalid(
                         field,
                         format!(
-                            "overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})",
-                            o.min, o.max
+                            "overlaps the solid obstacle boundaries[{j}].{} ({:?} .. {:?} at t = 0)",
+                            obstacle_kind(w),
+                            o.min,
+                            o.max
                         ),
                     ));
                 }
@@ -384,6 +434,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ("bloating", b.bloating != 0.0),
             ("stiffness_change_lambda", b.stiffness_change_lambda != 0.0),
             ("stiffness_change_mu", b.stiffness_change_mu != 0.0),
+            ("hourglass_control", b.hourglass_control.is_some()),
         ] {
             if given && !elastic {
                 return Err(SceneError::invalid(
@@ -432,6 +483,15 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             if let Some(p) = &b.pinned {
                 box_corners(&format!("{field}.pinned"), &p.min, &p.max, dim, 0.0)?;
             }
+            if let Some(a) = b.hourglass_control {
+                in_range(
+                    &format!("{field}.hourglass_control"),
+                    a,
+                    0.0,
+                    100.0,
+                    "in [0, 100]",
+                )?;
+            }
         }
         shape(&format!("{field}.shape"), &b.shape, dim, spacing)?;
         let (lo, hi) = b.shape.bounds(dim);
@@ -455,14 +515,16 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 ),
             ));
         }
-        for (j, o) in s.boundaries.iter().enumerate() {
-            if let Boundary::Box(o) = o {
+        for (j, w) in s.boundaries.iter().enumerate() {
+            if let Some(o) = w.obstacle_at(0.0) {
                 if overlaps(&lo, &hi, &o.min, &o.max, tol) {
                     return Err(SceneError::invalid(
                         format!("{field}.shape"),
                         format!(
-                            "overlaps the solid obstacle boundaries[{j}].box ({:?} .. {:?})",
-                            o.min, o.max
+                            "overlaps the solid obstacle boundaries[{j}].{} ({:?} .. {:?} at t = 0)",
+                            obstacle_kind(w),
+                            o.min,
+                            o.max
                         ),
                     ));
                 }

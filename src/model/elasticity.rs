@@ -168,6 +168,8 @@ pub struct ElasticSolid<const D: usize> {
     rotation: Vec<Matrix<D>>,
     /// Stresses `P_k = R_k σ_k` of the last update.
     stress: Vec<Matrix<D>>,
+    /// The particle `k` each slot (k, l) belongs to.
+    owner: Vec<u32>,
     /// Rest offsets `X_kl = X_l − X_k` per slot.
     rest_offset: Vec<Vector<D>>,
     /// Hourglass weights `c_kl = V_k V_l W(X_kl) / |X_kl|²` per slot (0 for `l = k`).
@@ -249,18 +251,18 @@ impl<const D: usize> ElasticSolid<D> {
                     .sum()
             })
             .collect();
-        let slot_owner: Vec<usize> = (0..n)
-            .flat_map(|k| std::iter::repeat_n(k, offset[k + 1] - offset[k]))
+        let owner: Vec<u32> = (0..n)
+            .flat_map(|k| std::iter::repeat_n(k as u32, offset[k + 1] - offset[k]))
             .collect();
         let rest_offset: Vec<Vector<D>> = (0..neighbor.len())
-            .map(|s| rest[neighbor[s] as usize] - rest[slot_owner[s]])
+            .map(|s| rest[neighbor[s] as usize] - rest[owner[s] as usize])
             .collect();
         let hourglass_weight = (0..neighbor.len())
             .map(|s| {
                 let x = &rest_offset[s];
                 let d2 = x.norm_squared();
                 if d2 > 0.0 {
-                    volume[slot_owner[s]] * volume[neighbor[s] as usize] * kernel.w(x) / d2
+                    volume[owner[s] as usize] * volume[neighbor[s] as usize] * kernel.w(x) / d2
                 } else {
                     0.0
                 }
@@ -279,6 +281,7 @@ impl<const D: usize> ElasticSolid<D> {
             grad_sum,
             rotation: vec![Matrix::<D>::identity(); n],
             stress: vec![Matrix::<D>::zeros(); n],
+            owner,
             rest_offset,
             hourglass_weight,
             hourglass: vec![0.0; n],
@@ -353,31 +356,25 @@ impl<const D: usize> ElasticSolid<D> {
     /// `out = ∂E_hg/∂u` for a field `u` (positions, or velocities for the rate): with
     /// `w_kl = α_k μ_k c_kl d_kl(u)` and `B_k = Σ_l w_kl X_klᵀ`,
     /// `∂E_hg/∂u_j = Σ_{k ∈ N(j)} (w_kj − V_j B_k g_kj) − Σ_l w_jl + B_j Σ_l V_l g_jl`.
-    fn hourglass_gradient(&self, u: &[Vector<D>], out: &mut [Vector<D>]) {
-        let per_particle: Vec<(Vec<Vector<D>>, Matrix<D>)> = (0..self.len())
+    /// `f` holds the deformation gradients of `u` ([`deformation_gradients`](Self::deformation_gradients)).
+    fn hourglass_gradient(&self, u: &[Vector<D>], f: &[Matrix<D>], out: &mut [Vector<D>]) {
+        let mut w = vec![Vector::<D>::zeros(); self.neighbor.len()];
+        w.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .enumerate()
+            .for_each(|(s, w)| {
+                let (k, l) = (self.owner[s] as usize, self.neighbor[s] as usize);
+                *w = (u[l] - u[k] - f[k] * self.rest_offset[s]) * self.hourglass_coefficient(k, s);
+            });
+        let b: Vec<Matrix<D>> = (0..self.len())
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
             .map(|k| {
-                let f = self.deformation_gradient(k, u);
-                let mut b = Matrix::<D>::zeros();
-                let w: Vec<Vector<D>> = self
-                    .slots(k)
-                    .map(|s| {
-                        let l = self.neighbor[s] as usize;
-                        let x = &self.rest_offset[s];
-                        let w = (u[l] - u[k] - f * x) * self.hourglass_coefficient(k, s);
-                        b += w * x.transpose();
-                        w
-                    })
-                    .collect();
-                (w, b)
+                self.slots(k)
+                    .map(|s| w[s] * self.rest_offset[s].transpose())
+                    .sum()
             })
             .collect();
-        let w: Vec<Vector<D>> = per_particle
-            .iter()
-            .flat_map(|(w, _)| w.iter().copied())
-            .collect();
-        let b: Vec<Matrix<D>> = per_particle.iter().map(|(_, b)| *b).collect();
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
@@ -430,6 +427,15 @@ impl<const D: usize> ElasticSolid<D> {
         self.offset[k]..self.offset[k + 1]
     }
 
+    /// [`deformation_gradient`](Self::deformation_gradient) of every particle.
+    pub fn deformation_gradients(&self, x: &[Vector<D>]) -> Vec<Matrix<D>> {
+        (0..self.len())
+            .into_par_iter()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .map(|k| self.deformation_gradient(k, x))
+            .collect()
+    }
+
     /// `F_k = Σ_l V_l (x_l − x_k) g_klᵀ` (also the rate `Ḟ_k` when given velocities).
     pub fn deformation_gradient(&self, k: usize, x: &[Vector<D>]) -> Matrix<D> {
         let mut f = Matrix::<D>::zeros();
@@ -452,11 +458,12 @@ impl<const D: usize> ElasticSolid<D> {
     /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`. Returns the
     /// largest strain norm `‖ε_k‖`.
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
+        let grads = self.deformation_gradients(x);
         let updated: Vec<(Matrix<D>, Matrix<D>, Real)> = (0..self.len())
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
             .map(|k| {
-                let f = self.deformation_gradient(k, x);
+                let f = grads[k];
                 let r = polar_rotation(&f, &self.rotation[k]);
                 let rt_f = r.transpose() * f;
                 let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
@@ -473,7 +480,7 @@ impl<const D: usize> ElasticSolid<D> {
         }
         if self.has_hourglass() {
             let mut g = vec![Vector::<D>::zeros(); self.len()];
-            self.hourglass_gradient(x, &mut g);
+            self.hourglass_gradient(x, &grads, &mut g);
             for (f, g) in self.hourglass_force.iter_mut().zip(g) {
                 *f = -g;
             }
@@ -514,12 +521,13 @@ impl<const D: usize> ElasticSolid<D> {
 
     /// `out += K v`: the change of the forces per unit displacement `v`, with the rotations of the last update held.
     pub fn add_stiffness_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        let f_rate = self.deformation_gradients(v);
         let rate: Vec<Matrix<D>> = (0..self.len())
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
             .map(|k| {
                 let r = &self.rotation[k];
-                let rt_f = r.transpose() * self.deformation_gradient(k, v);
+                let rt_f = r.transpose() * f_rate[k];
                 r * self.lame[k].stress(&((rt_f + rt_f.transpose()) * 0.5))
             })
             .collect();
@@ -527,7 +535,7 @@ impl<const D: usize> ElasticSolid<D> {
         self.divergence(&rate, &mut kv);
         if self.has_hourglass() {
             let mut g = vec![Vector::<D>::zeros(); self.len()];
-            self.hourglass_gradient(v, &mut g);
+            self.hourglass_gradient(v, &f_rate, &mut g);
             for (k, g) in kv.iter_mut().zip(g) {
                 *k -= g;
             }
@@ -804,7 +812,7 @@ mod tests {
             .collect();
         held.stress = stress;
         let mut g = vec![Vector::<D>::zeros(); n];
-        held.hourglass_gradient(&xh, &mut g);
+        held.hourglass_gradient(&xh, &held.deformation_gradients(&xh), &mut g);
         held.hourglass_force = g.iter().map(|g| -g).collect();
         let mut f1 = vec![Vector::<D>::zeros(); n];
         held.forces(&mut f1);
@@ -856,7 +864,7 @@ mod tests {
             .map(|p| a * p + Vector::<D>::repeat(0.3))
             .collect();
         let mut g = vec![Vector::<D>::zeros(); n];
-        s.hourglass_gradient(&x, &mut g);
+        s.hourglass_gradient(&x, &s.deformation_gradients(&x), &mut g);
         let scale = 1e6 * v[0] / 0.02; // μ V / spacing, the force of a unit strain
         assert!(s.hourglass_energy(&x) < 1e-20 * scale);
         assert!(
@@ -867,7 +875,7 @@ mod tests {
         // A non-affine displacement: the gradient is the derivative of the energy.
         let x = deformed(&x0, 1e-3);
         assert!(s.hourglass_energy(&x) > 0.0);
-        s.hourglass_gradient(&x, &mut g);
+        s.hourglass_gradient(&x, &s.deformation_gradients(&x), &mut g);
         let h = 1e-7;
         for k in [0, n / 3, n - 1] {
             for d in 0..D {

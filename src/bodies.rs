@@ -206,6 +206,10 @@ pub struct ElasticBodies<const D: usize> {
     v_star: Vec<Vector<D>>,
     v: Vec<Vector<D>>,
     work: CgWorkspace<D>,
+    /// Rest positions of the elastic particles.
+    rest: Vec<Vector<D>>,
+    /// For each solid particle, its elastic index (`u32::MAX` if it is not elastic).
+    elastic_index: Vec<u32>,
     /// Largest strain norm `‖ε‖` of the last step.
     pub max_strain: Real,
 }
@@ -224,8 +228,14 @@ impl<const D: usize> ElasticBodies<D> {
         let volume: Vec<Real> = index.iter().map(|&k| solid.volume[k]).collect();
         let body: Vec<u32> = index.iter().map(|&k| solid.body[k]).collect();
         let n = index.len();
+        let mut elastic_index = vec![u32::MAX; solid.len()];
+        for (e, &k) in index.iter().enumerate() {
+            elastic_index[k] = e as u32;
+        }
         Self {
             solid: ElasticSolid::new(&rest, &volume, lame, &body, kernel),
+            rest,
+            elastic_index,
             index,
             held,
             forces: vec![Vector::<D>::zeros(); n],
@@ -256,6 +266,25 @@ impl<const D: usize> ElasticBodies<D> {
     pub fn volume_ratio(&self, solid: &SolidParticles<D>) -> Real {
         let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
         self.solid.volume_ratio(&x)
+    }
+
+    /// The elastic index of solid particle `k`, if it is elastic.
+    pub fn elastic_index(&self, k: usize) -> Option<usize> {
+        self.elastic_index
+            .get(k)
+            .filter(|&&e| e != u32::MAX)
+            .map(|&e| e as usize)
+    }
+
+    /// Rest position of elastic particle `e`.
+    pub fn rest_position(&self, e: usize) -> &Vector<D> {
+        &self.rest[e]
+    }
+
+    /// Deformation gradients `F_e` of the elastic particles at the current positions of `solid`.
+    pub fn deformation_gradients(&self, solid: &SolidParticles<D>) -> Vec<Matrix<D>> {
+        let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
+        self.solid.deformation_gradients(&x)
     }
 
     /// Kinetic energy `Σ ½ m v²` of the elastic particles.

@@ -21,10 +21,10 @@ use crate::bodies::{self, ContactWall, ElasticBodies, RigidBody};
 use crate::kernel::CubicSpline;
 use crate::kinematic::MovingWall;
 use crate::math::{
-    max_along, max_deterministic, sum_deterministic, vector_from_slice, Real, Vector,
+    max_along, max_deterministic, sum_deterministic, vector_from_slice, Matrix, Real, Vector,
 };
 use crate::model::elasticity::{Lame, SaturationResponse, DEFAULT_HOURGLASS_CONTROL};
-use crate::model::{capillary, coupling, density, drag, implicit, pressure, viscosity};
+use crate::model::{capillary, coupling, density, drag, elasticity, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
@@ -83,8 +83,16 @@ pub struct StepStats {
 /// What the fluid does to one porous body in a step.
 #[derive(Clone, Debug, Default)]
 pub struct BodyStats {
-    /// Fluid volume at rest density inside the body's shape.
+    /// Fluid volume at rest density inside the body's shape (elastic bodies: inside the deformed shape, see
+    /// [`Simulation::body_stats`]).
     pub absorbed_volume: Real,
+    /// The body's current volume, pores included (`Σ_k V_k det F_k` for elastic bodies; the sampled volume
+    /// otherwise).
+    pub solid_volume: Real,
+    /// The current pore volume: with compressible pores (a sponge: the skeleton keeps its volume
+    /// `(1 − φ_k) V_k`, the pores take the whole change) `Σ_k max(det F_k − (1 − φ_k), 0) V_k` for elastic
+    /// bodies; `φ` times the volume otherwise.
+    pub pore_volume: Real,
     /// Mean saturation of its particles.
     pub saturation_mean: Real,
     /// Pressure force of the fluid on the skeleton (Eq. 17), N (N/m in 2D), `D` components.
@@ -990,6 +998,10 @@ impl<const D: usize> Simulation<D> {
 
     /// What the fluid does to each porous body after the pressure solve: absorbed volume, saturation, Eq. 17
     /// buoyancy and the drag and adhesion of the velocity solve.
+    ///
+    /// A fluid particle is inside a rigid body if it lies in the body's shape moved with it; inside an elastic
+    /// body if the point it maps to in the rest configuration, `X_k + F_k⁻¹ (x − x_k)` through its nearest elastic
+    /// particle `k` of that body within `H`, lies in the body's shape.
     fn body_stats(&self) -> Vec<BodyStats> {
         use rayon::prelude::*;
         let n = self.bodies.len();
@@ -999,20 +1011,71 @@ impl<const D: usize> Simulation<D> {
         let adhesion = bodies::sum_per_body(&self.solid_adhesion_force, body, n);
         let rho0 = self.settings.rest_density;
         let components = |v: &Vector<D>| v.iter().copied().collect::<Vec<Real>>();
+        // Elastic bodies: per elastic particle F⁻¹ and det F.
+        let deformation: Option<(Vec<Matrix<D>>, Vec<Real>)> = self.elastic.as_ref().map(|e| {
+            let f = e.deformation_gradients(&self.solid);
+            let j = f.iter().map(elasticity::determinant).collect();
+            let inv = f
+                .iter()
+                .map(|f| f.try_inverse().unwrap_or(Matrix::<D>::identity()))
+                .collect();
+            (inv, j)
+        });
         self.bodies
             .iter()
             .enumerate()
             .map(|(b, shape_body)| {
                 let rigid = self.rigid.iter().find(|(k, _)| *k == b).map(|(_, r)| r);
+                let elastic = self
+                    .elastic
+                    .as_ref()
+                    .zip(deformation.as_ref())
+                    .filter(|(e, _)| {
+                        (0..self.solid.len())
+                            .any(|k| body[k] as usize == b && e.elastic_index(k).is_some())
+                    });
+                let inside = |i: usize| -> bool {
+                    let x = self.fluid.position[i];
+                    match elastic {
+                        Some((e, (inv, _))) => {
+                            let nearest = self
+                                .fluid_solid
+                                .of(i)
+                                .iter()
+                                .map(|&k| k as usize)
+                                .filter(|&k| body[k] as usize == b)
+                                .min_by(|&k, &l| {
+                                    let (a, c) = (&self.solid.position[k], &self.solid.position[l]);
+                                    (x - a).norm_squared().total_cmp(&(x - c).norm_squared())
+                                });
+                            nearest.is_some_and(|k| {
+                                let ei = e.elastic_index(k).expect("a particle of an elastic body");
+                                let rest =
+                                    e.rest_position(ei) + inv[ei] * (x - self.solid.position[k]);
+                                shape_body.shape.contains(&rest)
+                            })
+                        }
+                        None => shape_body
+                            .shape
+                            .contains(&rigid.map_or(x, |r| r.to_initial_frame(&x))),
+                    }
+                };
                 let absorbed = (0..self.fluid.len())
                     .into_par_iter()
-                    .filter(|&i| {
-                        let x = self.fluid.position[i];
-                        let x = rigid.map_or(x, |r| r.to_initial_frame(&x));
-                        shape_body.shape.contains(&x)
-                    })
+                    .filter(|&i| inside(i))
                     .map(|i| self.fluid.mass[i] / rho0)
                     .sum::<Real>();
+                let (solid_volume, pore_volume) = match elastic {
+                    Some((e, (_, j))) => (0..self.solid.len())
+                        .filter(|&k| body[k] as usize == b)
+                        .fold((0.0, 0.0), |(s, p), k| {
+                            let jk = j[e.elastic_index(k).expect("elastic")];
+                            let v = self.solid.volume[k];
+                            let skeleton = 1.0 - self.solid.porosity[k];
+                            (s + jk * v, p + (jk - skeleton).max(0.0) * v)
+                        }),
+                    None => (shape_body.volume, shape_body.porosity * shape_body.volume),
+                };
                 let (sum, count) = body
                     .iter()
                     .zip(&self.solid.saturation)
@@ -1033,6 +1096,8 @@ impl<const D: usize> Simulation<D> {
                 };
                 BodyStats {
                     absorbed_volume: absorbed,
+                    solid_volume,
+                    pore_volume,
                     saturation_mean: sum / count.max(1) as Real,
                     buoyancy: components(&buoyancy[b]),
                     drag: components(&drag[b]),

@@ -1,4 +1,6 @@
 //! Elastic porous bodies (`kind: "elastic"`, `model::elasticity`): linear-elastic answers and bounded energy.
+//! The saturation effects (Eq. 21 swelling, Eq. 22 softening) are checked by `sponge_study` (in CI), the contact
+//! with moving plates in `tests/kinematic.rs`.
 
 use porous_sph::math::Real;
 use porous_sph::scene::Scene;
@@ -66,6 +68,7 @@ fn a_pinned_column_shortens_under_its_own_weight_as_linear_elasticity_predicts()
     let tail = &drop[drop.len() - 500..];
     let measured = tail.iter().sum::<Real>() / tail.len() as Real;
     let expected = own_weight_shortening(young, height, r);
+    eprintln!("2D column: top row sank {measured:.4e} m, linear elasticity {expected:.4e} m");
     assert!(
         (measured / expected - 1.0).abs() < 0.10,
         "top row sank {measured} m, linear elasticity predicts {expected} m"
@@ -94,6 +97,7 @@ fn a_pinned_3d_column_shortens_under_its_own_weight_as_linear_elasticity_predict
     let tail = &drop[drop.len() - 500..];
     let measured = tail.iter().sum::<Real>() / tail.len() as Real;
     let expected = own_weight_shortening(young, height, r);
+    eprintln!("3D column: top layer sank {measured:.4e} m, linear elasticity {expected:.4e} m");
     assert!(
         (measured / expected - 1.0).abs() < 0.10,
         "3D top layer sank {measured} m, linear elasticity predicts {expected} m"
@@ -129,111 +133,5 @@ fn a_stiff_column_released_under_gravity_keeps_its_energy_bounded_for_ten_second
     assert!(
         (last / expected - 1.0).abs() < 0.10,
         "final shortening {last} m against {expected} m"
-    );
-}
-
-/// A 2D tank `[0, 0.4] × [0, 0.5]` with water up to 0.3 m and a saturated elastic porous block
-/// `[0.15, 0.25] × [0, 0.1]` resting on the floor.
-fn soaking_block_2d(bloating: Real) -> Scene {
-    Scene::from_json(&format!(
-        r#"{{
-        "dim": 2, "particle_radius": 0.005, "end_time": 1.0,
-        "time_step": {{"fixed": 0.001}},
-        "fluid": {{"rest_density": 1000.0, "viscosity": 0.01}},
-        "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.4, 0.3]}}],
-        "porous_bodies": [{{"shape": {{"box": {{"min": [0.15, 0.0], "max": [0.25, 0.1]}}}},
-            "porosity": 0.6, "solid_density": 1500.0, "kind": "elastic", "youngs_modulus": 1e5,
-            "poisson_ratio": 0.25, "drag": 5.0, "saturated": true, "bloating": {bloating}}}],
-        "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.4, 0.5], "open_top": true}}}}]
-    }}"#
-    ))
-    .unwrap()
-}
-
-#[test]
-fn a_soaked_block_swells_by_its_bloating_strain() {
-    // Eq. 21 with β the linear swelling strain at saturation 1: a free wet block of mean saturation S grows to
-    // (1 + β S)² of its area. Its own submerged weight, (1 − φ)(ρ_s − ρ_f) g h ≈ 59 Pa against E = 1e5 Pa,
-    // compresses it by less than 1e-3, an order below the swelling.
-    let beta = 0.05;
-    let mut sim = Simulation::<2>::from_scene(&soaking_block_2d(beta)).unwrap();
-    let mut saturation = 0.0;
-    let mut ratio = Vec::new();
-    while sim.time() < 1.0 - 1e-9 {
-        let st = sim.step().unwrap();
-        if sim.time() > 0.75 {
-            saturation = st.bodies[0].saturation_mean;
-            ratio.push(sim.elastic().unwrap().volume_ratio(sim.solid()));
-        }
-    }
-    let measured = ratio.iter().sum::<Real>() / ratio.len() as Real - 1.0;
-    let expected = (1.0 + beta * saturation).powi(2) - 1.0;
-    assert!(
-        (measured / expected - 1.0).abs() < 0.2,
-        "area grew by {measured}, Eq. 21 predicts {expected} at saturation {saturation}"
-    );
-}
-
-/// A 2D saturated elastic column `[0.15, 0.25] × [0, 0.2]` (φ = 0.5, ρ_s = 3000, E = 1e5 Pa, ν = 0) pinned at its
-/// two lowest rows, under water, with the wet shear and Lamé moduli scaled by `1 + ζ S`.
-fn wet_column_2d(zeta: Real) -> Scene {
-    Scene::from_json(&format!(
-        r#"{{
-        "dim": 2, "particle_radius": 0.005, "end_time": 1.5,
-        "time_step": {{"fixed": 0.001}},
-        "fluid": {{"rest_density": 1000.0, "viscosity": 0.01}},
-        "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.4, 0.3]}}],
-        "velocity_solver": {{"tolerance": 1e-6, "max_iterations": 500}},
-        "porous_bodies": [{{"shape": {{"box": {{"min": [0.15, 0.0], "max": [0.25, 0.2]}}}},
-            "porosity": 0.5, "solid_density": 3000.0, "kind": "elastic", "youngs_modulus": 1e5,
-            "poisson_ratio": 0.0, "drag": 5.0, "saturated": true,
-            "stiffness_change_lambda": {zeta}, "stiffness_change_mu": {zeta},
-            "pinned": {{"min": [0.15, 0.0], "max": [0.25, 0.02]}}}}],
-        "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.4, 0.5], "open_top": true}}}}]
-    }}"#
-    ))
-    .unwrap()
-}
-
-/// Mean sinking of the column's top row over the last 0.5 s, and the mean saturation then.
-fn wet_column_drop(zeta: Real) -> (Real, Real) {
-    let mut sim = Simulation::<2>::from_scene(&wet_column_2d(zeta)).unwrap();
-    let top: Vec<usize> = (0..sim.solid().len())
-        .filter(|&k| sim.solid().position[k][1] > 0.19)
-        .collect();
-    let y0: Vec<Real> = top.iter().map(|&k| sim.solid().position[k][1]).collect();
-    let (mut drop, mut saturation, mut n) = (0.0, 0.0, 0);
-    while sim.time() < 1.5 - 1e-9 {
-        let st = sim.step().unwrap();
-        if sim.time() > 1.0 {
-            let s = sim.solid();
-            drop += top
-                .iter()
-                .zip(&y0)
-                .map(|(&k, y)| y - s.position[k][1])
-                .sum::<Real>()
-                / top.len() as Real;
-            saturation += st.bodies[0].saturation_mean;
-            n += 1;
-        }
-    }
-    (drop / n as Real, saturation / n as Real)
-}
-
-#[test]
-fn a_softened_wet_column_sinks_by_the_ratio_of_its_moduli() {
-    // Eq. 22 with ζ_λ = ζ_μ = −0.5 halves E at S = 1: under the same submerged weight the column shortens
-    // 1 / (1 + ζ S) times as much as the one whose stiffness does not change.
-    let (stiff, _) = wet_column_drop(0.0);
-    let (soft, saturation) = wet_column_drop(-0.5);
-    let expected = 1.0 / (1.0 - 0.5 * saturation);
-    let ratio = soft / stiff;
-    assert!(
-        stiff > 0.0,
-        "the column must sink under its weight ({stiff} m)"
-    );
-    assert!(
-        (ratio / expected - 1.0).abs() < 0.25,
-        "softened/stiff shortening {ratio} ({soft} / {stiff} m), Eq. 22 predicts {expected} at S = {saturation}"
     );
 }

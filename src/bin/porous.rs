@@ -159,6 +159,13 @@ fn check(path: &std::path::Path) -> ExitCode {
             }
         }
         println!("  boundary particles: {}", sim.boundary().len());
+        for w in sim.moving_walls() {
+            println!(
+                "    boundaries[{}]: moving box, {} samples",
+                w.wall,
+                w.range.len()
+            );
+        }
         println!(
             "  memory estimate:    {:.1} MiB",
             sim.memory_bytes() as f64 / (1024.0 * 1024.0)

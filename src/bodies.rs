@@ -21,9 +21,8 @@
 use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector};
 use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame, SaturationResponse};
-use crate::model::implicit::{self, CgStats, CgWorkspace};
 use crate::particles::SolidParticles;
-use crate::scene::{Boundary, BoxShape, TankShape, VelocitySolverSettings};
+use crate::scene::{Boundary, BoxShape, TankShape};
 
 /// A rigid body made of solid particles `first..first + offsets.len()`.
 #[derive(Clone, Debug)]
@@ -182,18 +181,27 @@ impl<const D: usize> RigidBody<D> {
     }
 }
 
-/// The particles of all elastic bodies and their per-step motion.
+/// The particles of all elastic bodies and their per-step motion, strongly coupled with the fluid.
 ///
-/// Each step, after the fluid's solves, one implicit solve of Eq. 23 restricted to the elastic particles:
+/// Their velocities are unknowns of the one implicit velocity system of Eq. 23 (after the fluid's), whose solid
+/// rows read
 /// ```text
-/// (m_k + Δt a_k) v_k − Δt² (K v)_k = (m_k + Δt a_k) v_k^n + Δt (m_k g + f_k^fluid + f_k^el(x^n))
+/// m_k v_k − Δt² (K v)_k − Δt (F_coupling v)_k = m_k v_k^* + Δt (f_k^el(x^n) + b_k^coupling)
+/// v_k^* = v_k^n + Δt (g + f_k^b/m_k)
 /// ```
-/// with `f^fluid` the pressure (Eq. 17), drag and adhesion forces of the fluid from this step's solves, `a_k` the
-/// velocity derivative of drag and adhesion (implicit on the solid's side, as for rigid bodies), `K` the elastic
-/// stiffness with the rotations of `x^n` ([`crate::model::elasticity`]); pinned particles keep `v = 0`. Then
-/// `x ← x + Δt v` and contact with the walls particle by particle. **Partitioned coupling (this version):** the
-/// fluid's solves see the solid velocities of the step's start, the solid's solve the fluid's forces of this step;
-/// the strongly coupled system with fluid and solid unknowns together is the next step of issue 4.
+/// with `K` the elastic stiffness with the rotations of `x^n` ([`crate::model::elasticity`]), drag (Eq. 16) and
+/// adhesion (Eq. 15) implicit on both phases of each pair ([`crate::model::coupling::SolidUnknowns`]) and `f^b`
+/// the buoyancy of Eq. 17 from the last pressure solve, evaluated at `x^n` (right-hand side only, as in the
+/// paper). The pressure solve then sees the solids' new velocities (Eq. 6), and [`ElasticBodies::finish`] moves
+/// `x ← x + Δt v` and resolves contact with the walls particle by particle. Pinned particles keep `v = 0`: their
+/// velocity is known, their rows stay `m v = 0`.
+///
+/// **Why the buoyancy lags a step (measured).** Adding this step's pressure force after the solve instead
+/// (`f^p(p^{n+1}) − f^p(p^n)` as an explicit kick, the fluid's treatment) leaves the solid's response to it
+/// outside the implicit stiffness: a saturated column (φ = 0.5, ρ_s = 3000, E = 1e5 Pa, r = 5 mm) under the
+/// start-up pressure transient of the saturated sampling (1.2e5 Pa at step 1, also with a fixed body) got
+/// kicks of 1.6 m/s and went unstable at t = 0.15 s; with the lagged buoyancy it settles (top 2.52 mm down,
+/// 2.51 mm with the earlier partitioned scheme).
 #[derive(Clone, Debug)]
 pub struct ElasticBodies<const D: usize> {
     /// Solid particle index of each elastic particle.
@@ -204,12 +212,15 @@ pub struct ElasticBodies<const D: usize> {
     forces: Vec<Vector<D>>,
     mass: Vec<Real>,
     v_star: Vec<Vector<D>>,
-    v: Vec<Vector<D>>,
-    work: CgWorkspace<D>,
+    /// Solution minus `v*` of the last solve (the next warm start).
+    dv: Vec<Vector<D>>,
     /// Rest positions of the elastic particles.
     rest: Vec<Vector<D>>,
     /// For each solid particle, its elastic index (`u32::MAX` if it is not elastic).
     elastic_index: Vec<u32>,
+    /// For each solid particle, its elastic index if its velocity is an unknown (elastic and not pinned), else
+    /// `u32::MAX`.
+    unknown_index: Vec<u32>,
     /// Largest strain norm `‖ε‖` of the last step.
     pub max_strain: Real,
 }
@@ -229,20 +240,24 @@ impl<const D: usize> ElasticBodies<D> {
         let body: Vec<u32> = index.iter().map(|&k| solid.body[k]).collect();
         let n = index.len();
         let mut elastic_index = vec![u32::MAX; solid.len()];
+        let mut unknown_index = vec![u32::MAX; solid.len()];
         for (e, &k) in index.iter().enumerate() {
             elastic_index[k] = e as u32;
+            if !held[e] {
+                unknown_index[k] = e as u32;
+            }
         }
         Self {
             solid: ElasticSolid::new(&rest, &volume, lame, &body, kernel),
             rest,
             elastic_index,
+            unknown_index,
             index,
             held,
             forces: vec![Vector::<D>::zeros(); n],
             mass: vec![0.0; n],
             v_star: vec![Vector::<D>::zeros(); n],
-            v: vec![Vector::<D>::zeros(); n],
-            work: CgWorkspace::default(),
+            dv: vec![Vector::<D>::zeros(); n],
             max_strain: 0.0,
         }
     }
@@ -295,20 +310,22 @@ impl<const D: usize> ElasticBodies<D> {
             .sum()
     }
 
-    /// One step of the elastic particles of `solid` (see the type's docs): `fluid_force` and `damping` per solid
-    /// particle.
-    #[allow(clippy::too_many_arguments)] // the step's inputs are distinct physical quantities
-    pub fn step(
+    /// For each solid particle, its elastic index if its velocity is an unknown of the coupled system, else
+    /// `u32::MAX`.
+    pub fn unknown_index(&self) -> &[u32] {
+        &self.unknown_index
+    }
+
+    /// Begins a step at `x^n` (see the type's docs): saturation response (Eq. 21–22), rotations, stresses and
+    /// forces (Eq. 19–20), masses and `v* = v^n + Δt (g + f^b/m)` with `buoyancy` the pressure force of the last
+    /// pressures per solid particle (Eq. 17; [`Self::mass`], [`Self::v_star`], [`Self::warm_start`]).
+    pub fn begin_step(
         &mut self,
-        solid: &mut SolidParticles<D>,
-        fluid_force: &[Vector<D>],
-        damping: &[Real],
+        solid: &SolidParticles<D>,
         gravity: &Vector<D>,
-        walls: &[ContactWall<D>],
-        radius: Real,
-        settings: &VelocitySolverSettings,
+        buoyancy: &[Vector<D>],
         dt: Real,
-    ) -> CgStats {
+    ) {
         let x: Vec<Vector<D>> = self.index.iter().map(|&k| solid.position[k]).collect();
         if self.solid.responds_to_saturation() {
             let s: Vec<Real> = self.index.iter().map(|&k| solid.saturation[k]).collect();
@@ -317,41 +334,82 @@ impl<const D: usize> ElasticBodies<D> {
         self.max_strain = self.solid.update(&x);
         self.solid.forces(&mut self.forces);
         for (e, &k) in self.index.iter().enumerate() {
-            let m = solid.mass[k] + dt * damping[k];
+            let m = solid.mass[k];
             self.mass[e] = m;
             self.v_star[e] = if self.held[e] {
                 Vector::<D>::zeros()
             } else {
-                solid.velocity[k] + (gravity * solid.mass[k] + fluid_force[k]) * (dt / m)
+                solid.velocity[k] + (gravity + buoyancy[k] / m) * dt
             };
         }
-        self.v.clone_from(&self.v_star);
-        let term = ElasticTerm {
+    }
+
+    /// Masses of the elastic rows of the system.
+    pub fn mass(&self) -> &[Real] {
+        &self.mass
+    }
+
+    /// `v*` of the elastic rows.
+    pub fn v_star(&self) -> &[Vector<D>] {
+        &self.v_star
+    }
+
+    /// The warm start `v* + Δv^{n−1}` of the elastic rows (pinned rows 0).
+    pub fn warm_start(&self) -> impl Iterator<Item = Vector<D>> + '_ {
+        self.v_star
+            .iter()
+            .zip(&self.dv)
+            .zip(&self.held)
+            .map(|((v, dv), &held)| if held { *v } else { v + dv })
+    }
+
+    /// The elastic term of the system for this step, its unknowns from `offset` on.
+    pub fn term(&self, offset: usize, dt: Real) -> ElasticTerm<'_, D> {
+        ElasticTerm {
             solid: &self.solid,
             forces: &self.forces,
             held: &self.held,
+            offset,
             dt,
-        };
-        let stats = implicit::solve(
-            &self.mass,
-            &self.v_star,
-            dt,
-            &[&term],
-            settings.tolerance,
-            settings.max_iterations,
-            &mut self.work,
-            &mut self.v,
-        );
+        }
+    }
+
+    /// Takes the solution `v` of the elastic rows: keeps `v − v*` for the next warm start and writes `v` into
+    /// `solid` (the pressure solve sees it).
+    pub fn take_solution(&mut self, solid: &mut SolidParticles<D>, v: &[Vector<D>]) {
         for (e, &k) in self.index.iter().enumerate() {
-            let mut v = self.v[e];
-            let mut x = solid.position[k] + v * dt;
-            if !self.held[e] {
-                keep_off_walls(&mut x, &mut v, walls, radius);
+            self.dv[e] = v[e] - self.v_star[e];
+            solid.velocity[k] = if self.held[e] {
+                Vector::<D>::zeros()
+            } else {
+                v[e]
+            };
+        }
+    }
+
+    /// Ends the step: adds `Δt f/m` with `explicit` forces per solid particle (drag and adhesion of the explicit
+    /// coupling variant), moves `x ← x + Δt v` and keeps the particles off the walls.
+    pub fn finish(
+        &mut self,
+        solid: &mut SolidParticles<D>,
+        explicit: Option<&[Vector<D>]>,
+        walls: &[ContactWall<D>],
+        radius: Real,
+        dt: Real,
+    ) {
+        for (e, &k) in self.index.iter().enumerate() {
+            if self.held[e] {
+                continue;
             }
+            let mut v = solid.velocity[k];
+            if let Some(f) = explicit {
+                v += f[k] * (dt / self.mass[e]);
+            }
+            let mut x = solid.position[k] + v * dt;
+            keep_off_walls(&mut x, &mut v, walls, radius);
             solid.position[k] = x;
             solid.velocity[k] = v;
         }
-        stats
     }
 }
 

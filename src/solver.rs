@@ -74,8 +74,6 @@ pub struct StepStats {
     pub drained_volume: Real,
     /// Per porous body, in scene order.
     pub bodies: Vec<BodyStats>,
-    /// The elasticity solve of the elastic bodies (`None` without elastic bodies).
-    pub elastic: Option<implicit::CgStats>,
     /// Wall-clock milliseconds of the parts of the step.
     pub timing: StepTiming,
 }
@@ -123,7 +121,9 @@ pub struct StepTiming {
     /// The porous parts included in the above: fluid–solid neighbours, Eq. 4 and 12, the drag term and the body
     /// forces (0 without porous bodies).
     pub porous_ms: Real,
-    /// The elasticity solve and the motion of the elastic bodies (part of `integrate_ms`).
+    /// The elastic bodies' own work: rotations, stresses and forces at the step's start (part of `velocity_ms`)
+    /// and their motion and contact at its end (part of `integrate_ms`); their share of the coupled solve is in
+    /// `velocity_ms`.
     pub elastic_ms: Real,
     /// The whole step.
     pub total_ms: Real,
@@ -243,6 +243,12 @@ pub struct Simulation<const D: usize> {
     porous_ms: Real,
     /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
     pressure_guess: Vec<Vector<D>>,
+    /// Buoyancy (Eq. 17) of the last pressures on the solid particles at the start of the step (elastic bodies).
+    solid_buoyancy: Vec<Vector<D>>,
+    /// Masses of the unknowns of the coupled velocity system (fluid, then elastic particles).
+    velocity_mass: Vec<Real>,
+    /// Milliseconds spent on the elastic bodies' own work in the current step.
+    elastic_ms: Real,
     /// Inflows and drains.
     sources: Sources<D>,
     /// The id the next fluid particle added by an inflow gets.
@@ -491,6 +497,9 @@ impl<const D: usize> Simulation<D> {
                 .collect(),
             porous_ms: 0.0,
             pressure_guess: Vec::new(),
+            solid_buoyancy: Vec::new(),
+            velocity_mass: Vec::new(),
+            elastic_ms: 0.0,
             solid,
             bodies,
             solid_grid,
@@ -773,8 +782,12 @@ impl<const D: usize> Simulation<D> {
     /// Parts 3–4: gravity and the implicit velocity system; returns the CG statistics if a term was active.
     /// Leaves `v*` in the velocity buffer used by the pressure solve.
     ///
-    /// Terms: viscosity (Eq. 18) if `μ > 0`; drag (Eq. 16) if a porous body has `μ_por > 0` and touches fluid. With
-    /// `coupling: explicit` the drag is evaluated with `v^n` and added as a force before the solve instead.
+    /// Terms: viscosity (Eq. 18) if `μ > 0`; drag (Eq. 16) if a porous body has `μ_por > 0` and touches fluid;
+    /// adhesion (Eq. 15) if a body has `α₀ > 0` and touches fluid; elasticity (Eq. 19) if the scene has elastic
+    /// bodies, whose free particles' velocities are then unknowns of the same system (strong coupling, see
+    /// [`ElasticBodies`]): their new velocities are in `solid.velocity` afterwards. With
+    /// `coupling: explicit` the drag and adhesion are evaluated with `v^n` and added as forces before the solve
+    /// instead (and their reactions reach the elastic bodies in [`ElasticBodies::finish`]).
     pub fn solve_velocities(&mut self, dt: Real) -> Option<implicit::CgStats> {
         let g = self.settings.gravity;
         self.v_star.clear();
@@ -785,6 +798,7 @@ impl<const D: usize> Simulation<D> {
         let need_visc = self.settings.viscosity > 0.0;
         let need_capillary =
             self.solid_adhesion.iter().any(|&a| a > 0.0) && self.fluid_solid.pair_count() > 0;
+        let explicit = self.settings.coupling == Coupling::Explicit;
         // The implicit forces act on the velocity the step will end with, so the pressure force is part of it:
         // the solve starts from v^n + Δt (g + a_p(p^n)), the pressure accelerations of the last pressures in
         // the current configuration, and the pressure solve afterwards adds only the change
@@ -794,7 +808,8 @@ impl<const D: usize> Simulation<D> {
         // and the pore water would circulate upwards. At rest the started velocity is zero and so is the drag.
         // (Measured there: kinetic energy 4e-2 → 5e-4 J/m.) Fluid-only scenes skip it: a uniform kick is in the
         // null space of the viscosity operator, and the quick hydrostatic column measured a per-particle pressure
-        // RMS of 4.8 % of ρgL without it and 6.1 % with it (layer means 2.1 % and 1.6 %).
+        // RMS of 4.8 % of ρgL without it and 6.1 % with it (layer means 2.1 % and 1.6 %). Elastic bodies get the
+        // buoyancy of the last pressures (Eq. 17) in their right-hand side and keep it (see `ElasticBodies`).
         let mut guess = std::mem::take(&mut self.pressure_guess);
         guess.clear();
         if need_drag || need_capillary {
@@ -811,6 +826,28 @@ impl<const D: usize> Simulation<D> {
             }
         }
         self.pressure_guess = guess;
+        let nf = self.fluid.len();
+        if self.elastic.is_some() {
+            let t = Instant::now();
+            let mut buoyancy = std::mem::take(&mut self.solid_buoyancy);
+            buoyancy.clear();
+            buoyancy.resize(self.solid.len(), Vector::<D>::zeros());
+            pressure::skeleton_forces(
+                &self.pressure_view(&self.fluid.velocity),
+                &self.fluid.pressure,
+                &self.solid.pressure,
+                &mut buoyancy,
+            );
+            if let Some(elastic) = self.elastic.as_mut() {
+                elastic.begin_step(&self.solid, &g, &buoyancy, dt);
+                self.velocity_mass.clear();
+                self.velocity_mass.extend_from_slice(&self.fluid.mass);
+                self.velocity_mass.extend_from_slice(elastic.mass());
+                self.v_star.extend_from_slice(elastic.v_star());
+            }
+            self.solid_buoyancy = buoyancy;
+            self.elastic_ms += ms_since(t);
+        }
         let phase_density = if self.has_solids() {
             &self.phase_density
         } else {
@@ -829,22 +866,42 @@ impl<const D: usize> Simulation<D> {
             solid_density: &self.solid.density,
             saturation: &self.solid.saturation,
         };
+        // Strong coupling: the free elastic particles' velocities are unknowns after the fluid's.
+        let unknowns =
+            self.elastic
+                .as_ref()
+                .filter(|_| !explicit)
+                .map(|e| coupling::SolidUnknowns {
+                    offset: nf,
+                    solid_of: &e.index,
+                    unknown_of: e.unknown_index(),
+                    to_fluid: &self.solid_fluid,
+                    origin: &self.solid_fluid_origin,
+                });
         let drag = need_drag.then(|| {
-            drag::Drag::new(
+            let d = drag::Drag::new(
                 self.kernel.support(),
                 &self.fluid_solid,
                 &state,
                 &self.solid_drag,
-            )
+            );
+            match unknowns {
+                Some(u) => d.with_unknowns(u),
+                None => d,
+            }
         });
         let capillary = need_capillary.then(|| {
-            capillary::Capillary::new(
+            let c = capillary::Capillary::new(
                 &self.fluid_solid,
                 &state,
                 &self.solid_adhesion,
                 &self.solid_falloff,
                 dt,
-            )
+            );
+            match unknowns {
+                Some(u) => c.with_unknowns(u),
+                None => c,
+            }
         });
         self.porous_ms += ms_since(t);
         let visc = need_visc.then(|| {
@@ -857,11 +914,11 @@ impl<const D: usize> Simulation<D> {
                 phase_density,
             )
         });
-        let explicit = self.settings.coupling == Coupling::Explicit;
+        let elastic_term = self.elastic.as_ref().map(|e| e.term(nf, dt));
         if explicit && (drag.is_some() || capillary.is_some()) {
             // Explicit coupling (Fig. 5): drag of v^n and adhesion at x^n as forces.
-            let mut total = vec![Vector::<D>::zeros(); self.fluid.len()];
-            let mut f = vec![Vector::<D>::zeros(); self.fluid.len()];
+            let mut total = vec![Vector::<D>::zeros(); nf];
+            let mut f = vec![Vector::<D>::zeros(); nf];
             if let Some(d) = &drag {
                 d.forces(&self.fluid.velocity, &mut f);
                 total.iter_mut().zip(&f).for_each(|(t, f)| *t += f);
@@ -884,6 +941,9 @@ impl<const D: usize> Simulation<D> {
         if let (Some(c), false) = (&capillary, explicit) {
             terms.push(c);
         }
+        if let Some(e) = &elastic_term {
+            terms.push(e);
+        }
         let stats = if terms.is_empty() {
             None
         } else {
@@ -896,11 +956,19 @@ impl<const D: usize> Simulation<D> {
                     .zip(&self.fluid.implicit_dv)
                     .map(|(a, b)| a + b),
             );
+            let (mass, phases) = match &self.elastic {
+                Some(e) => {
+                    v.extend(e.warm_start());
+                    (&self.velocity_mass[..], vec![0..nf, nf..v.len()])
+                }
+                None => (&self.fluid.mass[..], Vec::new()),
+            };
             let stats = implicit::solve(
-                &self.fluid.mass,
+                mass,
                 &self.v_star,
                 dt,
                 &terms,
+                &phases,
                 self.settings.velocity.tolerance,
                 self.settings.velocity.max_iterations,
                 &mut self.cg_work,
@@ -937,7 +1005,7 @@ impl<const D: usize> Simulation<D> {
         }
         self.solid_damping.clear();
         self.solid_damping.resize(ns, 0.0);
-        if self.solids_move() {
+        if !self.rigid.is_empty() {
             if let Some(d) = &drag {
                 d.add_solid_damping(&mut self.solid_damping);
             }
@@ -959,9 +1027,15 @@ impl<const D: usize> Simulation<D> {
         drop(visc);
         drop(drag);
         drop(capillary);
+        if let Some(e) = self.elastic.as_mut() {
+            let t = Instant::now();
+            e.take_solution(&mut self.solid, &self.v_implicit[nf..]);
+            self.elastic_ms += ms_since(t);
+        }
         if stats.is_some() {
             std::mem::swap(&mut self.v_star, &mut self.v_implicit);
         }
+        self.v_star.truncate(nf);
         // The pressure solve predicts densities from the velocity without the last step's pressure force.
         for (v, a) in self.v_star.iter_mut().zip(&self.pressure_guess) {
             *v -= a * dt;
@@ -1111,10 +1185,9 @@ impl<const D: usize> Simulation<D> {
 
     /// Moves the rigid bodies by one step under gravity and the fluid's forces on their particles, and writes
     /// their particles' positions and velocities (see [`crate::bodies`]).
-    fn move_rigid_bodies(&mut self, dt: Real) {
+    fn move_rigid_bodies(&mut self, walls: &[ContactWall<D>], dt: Real) {
         let g = self.settings.gravity;
         let r = self.settings.particle_radius;
-        let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
         for (_, body) in &mut self.rigid {
             let range = body.first..body.first + body.len();
             let forces: Vec<Vector<D>> = range
@@ -1131,7 +1204,7 @@ impl<const D: usize> Simulation<D> {
                 &self.solid.position[range.clone()],
                 &forces,
                 &self.solid_damping[range.clone()],
-                &walls,
+                walls,
                 r,
                 dt,
             );
@@ -1143,28 +1216,24 @@ impl<const D: usize> Simulation<D> {
         }
     }
 
-    /// Moves the elastic bodies by one implicit elasticity solve under gravity and the fluid's forces (see
-    /// [`ElasticBodies`]); `None` without elastic bodies.
-    fn move_elastic_bodies(&mut self, dt: Real) -> Option<implicit::CgStats> {
-        let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
-        let elastic = self.elastic.as_mut()?;
-        let forces: Vec<Vector<D>> = (0..self.solid.len())
-            .map(|k| {
-                self.solid_pressure_force[k]
-                    + self.solid_drag_force[k]
-                    + self.solid_adhesion_force[k]
-            })
-            .collect();
-        Some(elastic.step(
+    /// Ends the elastic bodies' step (see [`ElasticBodies::finish`]), with drag and adhesion as forces when the
+    /// coupling is explicit (implicit coupling has them in the system).
+    fn move_elastic_bodies(&mut self, walls: &[ContactWall<D>], dt: Real) {
+        let Some(elastic) = self.elastic.as_mut() else {
+            return;
+        };
+        let explicit = (self.settings.coupling == Coupling::Explicit).then(|| {
+            (0..self.solid.len())
+                .map(|k| self.solid_drag_force[k] + self.solid_adhesion_force[k])
+                .collect::<Vec<_>>()
+        });
+        elastic.finish(
             &mut self.solid,
-            &forces,
-            &self.solid_damping,
-            &self.settings.gravity,
-            &walls,
+            explicit.as_deref(),
+            walls,
             self.settings.particle_radius,
-            &self.settings.velocity,
             dt,
-        ))
+        );
     }
 
     /// True if some porous body moves (rigid or elastic): the solid grid follows it every step.
@@ -1221,6 +1290,7 @@ impl<const D: usize> Simulation<D> {
     pub fn step(&mut self) -> Result<StepStats, SimError> {
         let t0 = Instant::now();
         self.porous_ms = 0.0;
+        self.elastic_ms = 0.0;
         let dt = self.next_dt();
         self.move_walls(dt);
         self.update_neighbors();
@@ -1248,12 +1318,15 @@ impl<const D: usize> Simulation<D> {
             Vec::new()
         };
         self.integrate(dt);
-        if !self.rigid.is_empty() {
-            self.move_rigid_bodies(dt);
+        if self.solids_move() {
+            let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
+            if !self.rigid.is_empty() {
+                self.move_rigid_bodies(&walls, dt);
+            }
+            let t = Instant::now();
+            self.move_elastic_bodies(&walls, dt);
+            self.elastic_ms += ms_since(t);
         }
-        let t_elastic = Instant::now();
-        let elastic = self.move_elastic_bodies(dt);
-        let elastic_ms = ms_since(t_elastic);
         if !self.sources.is_empty() {
             self.sources.drain(&mut self.fluid);
             self.sources
@@ -1294,7 +1367,6 @@ impl<const D: usize> Simulation<D> {
                     / self.solid.len() as Real
             },
             bodies,
-            elastic,
             fluid_particles: self.fluid.len(),
             inflow_volume: self.sources.added_volume,
             drained_volume: self.sources.drained_volume,
@@ -1305,7 +1377,7 @@ impl<const D: usize> Simulation<D> {
                 pressure_ms: ms(t3, t4),
                 integrate_ms: ms(t4, t5),
                 porous_ms: self.porous_ms,
-                elastic_ms,
+                elastic_ms: self.elastic_ms,
                 total_ms: ms(t0, t5),
             },
         })

@@ -127,9 +127,23 @@ impl StudyConfig for Config {
 }
 
 /// Sponge `[0.2, 0.3] × [0, 0.1]`, water to its top in a tank 0.5 m wide, the plate `[0.15, 0.35] × [0.1, 0.13]`
-/// moving down by `squeeze × 0.1` from t = 0.2 s for `squeeze_time`.
-fn squeeze_scene(c: &Config) -> Scene {
+/// moving down by `squeeze × 0.1` from t = 0.2 s for `squeeze_time`. With `elastic = false` the same scene with
+/// a fixed sponge and a plate that stays put (no elasticity in the coupled system), run for `end` seconds.
+fn squeeze_scene(c: &Config, elastic: bool, end: Option<Real>) -> Scene {
     let (t0, t1) = (0.2, 0.2 + c.squeeze_time);
+    let (kind, dy) = if elastic {
+        ("elastic", -c.squeeze * 0.1)
+    } else {
+        ("fixed", 0.0)
+    };
+    let elasticity = if elastic {
+        format!(
+            r#", "youngs_modulus": {}, "poisson_ratio": {}"#,
+            c.youngs_modulus, c.poisson_ratio
+        )
+    } else {
+        String::new()
+    };
     Scene::from_json(&format!(
         r#"{{
         "dim": 2, "particle_radius": {r}, "end_time": {end},
@@ -137,8 +151,8 @@ fn squeeze_scene(c: &Config) -> Scene {
         "fluid": {{"rest_density": 1000.0, "viscosity": 0.01}},
         "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.5, 0.1]}}],
         "porous_bodies": [{{"shape": {{"box": {{"min": [0.2, 0.0], "max": [0.3, 0.1]}}}},
-            "porosity": {phi}, "solid_density": 1500.0, "kind": "elastic", "youngs_modulus": {e},
-            "poisson_ratio": {nu}, "drag": {drag}, "saturated": true}}],
+            "porosity": {phi}, "solid_density": 1500.0, "kind": "{kind}"{elasticity},
+            "drag": {drag}, "saturated": true}}],
         "boundaries": [
             {{"tank": {{"min": [0.0, 0.0], "max": [0.5, 0.4], "open_top": true}}}},
             {{"moving_box": {{"min": [0.15, 0.1], "max": [0.35, 0.13], "path": [
@@ -146,12 +160,9 @@ fn squeeze_scene(c: &Config) -> Scene {
         ]
     }}"#,
         r = c.particle_radius,
-        end = t1 + c.hold_time,
+        end = end.unwrap_or(t1 + c.hold_time),
         phi = c.porosity,
-        e = c.youngs_modulus,
-        nu = c.poisson_ratio,
         drag = c.drag,
-        dy = -c.squeeze * 0.1,
     ))
     .expect("the study's squeeze scene is valid")
 }
@@ -164,6 +175,46 @@ struct SqueezeLog {
     solid: Vec<Real>,
     pore: Vec<Real>,
     absorbed: Vec<Real>,
+}
+
+/// Per-step means of the solvers' work: the coupled velocity solve's CG iterations (and how many steps it
+/// converged in), the pressure iterations and the wall time.
+#[derive(Default)]
+struct SolverWork {
+    steps: usize,
+    cg_iterations: usize,
+    cg_converged: usize,
+    pressure_iterations: usize,
+    wall_ms: Real,
+}
+
+impl SolverWork {
+    fn per_step(&self, total: Real) -> Real {
+        total / self.steps.max(1) as Real
+    }
+
+    fn summary(&self) -> String {
+        format!(
+            "{:.2} coupled CG and {:.2} pressure iterations per step, {:.2} ms per step ({} steps)",
+            self.per_step(self.cg_iterations as Real),
+            self.per_step(self.pressure_iterations as Real),
+            self.per_step(self.wall_ms),
+            self.steps
+        )
+    }
+}
+
+impl Observer<2> for SolverWork {
+    fn observe(&mut self, _sim: &Simulation<2>, stats: &StepStats) -> anyhow::Result<()> {
+        self.steps += 1;
+        if let Some(cg) = &stats.velocity {
+            self.cg_iterations += cg.iterations;
+            self.cg_converged += cg.converged as usize;
+        }
+        self.pressure_iterations += stats.pressure.iterations;
+        self.wall_ms += stats.timing.total_ms;
+        Ok(())
+    }
 }
 
 impl Observer<2> for SqueezeLog {
@@ -181,13 +232,14 @@ impl Observer<2> for SqueezeLog {
 
 fn squeeze_case(study: &mut Study, c: &Config) {
     let case = "squeeze";
-    let scene = squeeze_scene(c);
+    let scene = squeeze_scene(c, true, None);
     let start = Simulation::<2>::from_scene(&scene).expect("valid scene");
     let (mass0, count0) = (start.fluid().mass.iter().sum::<Real>(), start.fluid().len());
     let pore0 = c.porosity * 0.1 * 0.1;
     let layer = c.surface_layer * c.particle_radius * 0.4 * c.porosity / pore0;
     let mut log = SqueezeLog::default();
-    let sim = study.simulate::<2>(case, &scene, &mut [&mut log]);
+    let mut work = SolverWork::default();
+    let sim = study.simulate::<2>(case, &scene, &mut [&mut log, &mut work]);
     // Written also when the run went unstable: every step up to it is in the table.
     study.write_table(
         "squeeze.csv",
@@ -202,6 +254,31 @@ fn squeeze_case(study: &mut Study, c: &Config) {
     let Some(sim) = sim else {
         return;
     };
+    println!(
+        "{STUDY}: squeeze (elastic sponge, moving plate): {}",
+        work.summary()
+    );
+    study.check(
+        case,
+        "steps whose coupled fluid + solid velocity solve converged / steps",
+        work.cg_converged as Real / work.steps.max(1) as Real,
+        1.0,
+        0.0,
+        "1",
+        work.cg_converged == work.steps,
+    );
+    // The same scene without elasticity (fixed sponge, plate at rest) for the solver's cost of the elastic rows.
+    let mut rigid = SolverWork::default();
+    let fixed = squeeze_scene(c, false, Some(if study.quick() { 0.5 } else { 1.0 }));
+    if study
+        .simulate::<2>("squeeze_fixed", &fixed, &mut [&mut rigid])
+        .is_some()
+    {
+        println!(
+            "{STUDY}: squeeze_fixed (fixed sponge, plate at rest): {}",
+            rigid.summary()
+        );
+    }
     let excess = log
         .absorbed
         .iter()

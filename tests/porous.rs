@@ -191,61 +191,127 @@ impl Lcg {
     }
 }
 
+/// Random fluid and solid particles in a 10 cm cube (3D, r = 1 cm) that interact, with random masses, densities,
+/// velocities, drag viscosities and saturations.
+struct Mixture {
+    kernel: porous_sph::kernel::CubicSpline<3>,
+    xf: Vec<Vector<3>>,
+    xs: Vec<Vector<3>>,
+    vf: Vec<Vector<3>>,
+    vs: Vec<Vector<3>>,
+    mf: Vec<Real>,
+    ms: Vec<Real>,
+    rho_f: Vec<Real>,
+    rho_s: Vec<Real>,
+    mu: Vec<Real>,
+    body: Vec<u32>,
+    /// Volumes such that the solids' bulk densities m/V are the random `rho_s`.
+    vol: Vec<Real>,
+    saturation: Vec<Real>,
+    rng: Lcg,
+}
+
+impl Mixture {
+    fn new(seed: u64) -> Self {
+        const D: usize = 3;
+        let mut rng = Lcg(seed);
+        let point = |rng: &mut Lcg| Vector::<D>::from_fn(|_, _| 0.1 * rng.next());
+        let (nf, ns) = (300, 200);
+        let xf = (0..nf).map(|_| point(&mut rng)).collect();
+        let xs = (0..ns).map(|_| point(&mut rng)).collect();
+        let vf = (0..nf).map(|_| point(&mut rng) * 10.0).collect();
+        let vs = (0..ns).map(|_| point(&mut rng) * 10.0).collect();
+        let mf = (0..nf).map(|_| 0.008 * (0.5 + rng.next())).collect();
+        let ms: Vec<Real> = (0..ns).map(|_| 0.004 * (0.5 + rng.next())).collect();
+        let rho_f = (0..nf).map(|_| 1000.0 * (0.8 + 0.4 * rng.next())).collect();
+        let rho_s: Vec<Real> = (0..ns).map(|_| 700.0 * (0.8 + 0.4 * rng.next())).collect();
+        let mu = (0..ns).map(|_| 50.0 * rng.next()).collect();
+        let body = (0..ns).map(|k| (k % 3) as u32).collect();
+        let saturation = (0..ns).map(|_| rng.next()).collect();
+        let vol = ms.iter().zip(&rho_s).map(|(m, r)| m / r).collect();
+        Self {
+            kernel: porous_sph::kernel::CubicSpline::<D>::for_particle_radius(0.01),
+            xf,
+            xs,
+            vf,
+            vs,
+            mf,
+            ms,
+            rho_f,
+            rho_s,
+            mu,
+            body,
+            vol,
+            saturation,
+            rng,
+        }
+    }
+
+    /// The fluid–fluid and fluid–solid lists (kernel cached), and the solid–fluid transpose with its origin.
+    fn lists(
+        &self,
+    ) -> (
+        porous_sph::neighbors::NeighborList<3>,
+        porous_sph::neighbors::NeighborList<3>,
+        porous_sph::neighbors::NeighborList<3>,
+        Vec<u32>,
+    ) {
+        use porous_sph::neighbors::{Grid, NeighborList};
+        let h = self.kernel.support();
+        let (xf, xs) = (&self.xf, &self.xs);
+        let mut ff = NeighborList::build(xf, xf, &Grid::build(xf, h), h, true);
+        ff.cache_kernel(xf, xf, &self.kernel);
+        let mut fs = NeighborList::build(xf, xs, &Grid::build(xs, h), h, false);
+        fs.cache_kernel(xf, xs, &self.kernel);
+        assert!(fs.pair_count() > 1000, "the random sets must interact");
+        let (sf, origin) = fs.transpose_with_origin(xs.len());
+        (ff, fs, sf, origin)
+    }
+
+    fn state(&self) -> porous_sph::model::coupling::CouplingState<'_, 3> {
+        porous_sph::model::coupling::CouplingState {
+            fluid_position: &self.xf,
+            fluid_mass: &self.mf,
+            fluid_phase_density: &self.rho_f,
+            fluid_density: &self.rho_f,
+            solid_position: &self.xs,
+            solid_velocity: &self.vs,
+            solid_mass: &self.ms,
+            solid_volume: &self.vol,
+            solid_density: &self.rho_s,
+            saturation: &self.saturation,
+        }
+    }
+}
+
 #[test]
 fn coupling_forces_cancel_between_fluid_and_solid() {
     use porous_sph::bodies::sum_per_body;
-    use porous_sph::kernel::CubicSpline;
-    use porous_sph::model::coupling::CouplingState;
     use porous_sph::model::drag::Drag;
     use porous_sph::model::pressure::{
         pressure_accelerations, skeleton_forces, FluidView, StaticSamples,
     };
-    use porous_sph::neighbors::{Grid, NeighborList};
+    use porous_sph::neighbors::NeighborList;
     const D: usize = 3;
-    let r = 0.01;
-    let kernel = CubicSpline::<D>::for_particle_radius(r);
-    let h = kernel.support();
-    let mut rng = Lcg(7);
-    let point = |rng: &mut Lcg| Vector::<D>::from_fn(|_, _| 0.1 * rng.next());
-    let (nf, ns) = (300, 200);
-    let xf: Vec<Vector<D>> = (0..nf).map(|_| point(&mut rng)).collect();
-    let xs: Vec<Vector<D>> = (0..ns).map(|_| point(&mut rng)).collect();
-    let vf: Vec<Vector<D>> = (0..nf).map(|_| point(&mut rng) * 10.0).collect();
-    let vs: Vec<Vector<D>> = (0..ns).map(|_| point(&mut rng) * 10.0).collect();
-    let mf: Vec<Real> = (0..nf).map(|_| 0.008 * (0.5 + rng.next())).collect();
-    let ms: Vec<Real> = (0..ns).map(|_| 0.004 * (0.5 + rng.next())).collect();
-    let rho_f: Vec<Real> = (0..nf).map(|_| 1000.0 * (0.8 + 0.4 * rng.next())).collect();
-    let rho_s: Vec<Real> = (0..ns).map(|_| 700.0 * (0.8 + 0.4 * rng.next())).collect();
-    let mu: Vec<Real> = (0..ns).map(|_| 50.0 * rng.next()).collect();
-    let body: Vec<u32> = (0..ns).map(|k| (k % 3) as u32).collect();
-
-    let grid_f = Grid::build(&xf, h);
-    let grid_s = Grid::build(&xs, h);
-    let mut ff = NeighborList::build(&xf, &xf, &grid_f, h, true);
-    ff.cache_kernel(&xf, &xf, &kernel);
-    let mut fs = NeighborList::build(&xf, &xs, &grid_s, h, false);
-    fs.cache_kernel(&xf, &xs, &kernel);
-    assert!(fs.pair_count() > 1000, "the random sets must interact");
-    let (sf, origin) = fs.transpose_with_origin(ns);
+    let mix = Mixture::new(7);
+    let h = mix.kernel.support();
+    let (nf, ns) = (mix.xf.len(), mix.xs.len());
+    let (ff, fs, sf, origin) = mix.lists();
     let magnitude = |v: &[Vector<D>]| v.iter().map(|x| x.norm()).sum::<Real>();
+    let state = mix.state();
+    // Owned copies keep the checks below readable (`&xf` as everywhere else).
+    let (xf, xs, vf, vs) = (
+        mix.xf.clone(),
+        mix.xs.clone(),
+        mix.vf.clone(),
+        mix.vs.clone(),
+    );
+    let (mf, rho_f, body) = (mix.mf.clone(), mix.rho_f.clone(), mix.body.clone());
+    let mu = &mix.mu;
+    let mut rng = Lcg(mix.rng.0);
 
     // Drag (Eq. 16): the fluid's forces and the bodies' reactions sum to zero.
-    let saturation: Vec<Real> = (0..ns).map(|_| rng.next()).collect();
-    // Volumes such that the solids' bulk densities m/V are the random `rho_s`.
-    let vol: Vec<Real> = ms.iter().zip(&rho_s).map(|(m, r)| m / r).collect();
-    let state = CouplingState {
-        fluid_position: &xf,
-        fluid_mass: &mf,
-        fluid_phase_density: &rho_f,
-        fluid_density: &rho_f,
-        solid_position: &xs,
-        solid_velocity: &vs,
-        solid_mass: &ms,
-        solid_volume: &vol,
-        solid_density: &rho_s,
-        saturation: &saturation,
-    };
-    let drag = Drag::new(h, &fs, &state, &mu);
+    let drag = Drag::new(h, &fs, &state, mu);
     let mut f = vec![Vector::<D>::zeros(); nf];
     drag.forces(&vf, &mut f);
     let mut reaction = vec![Vector::<D>::zeros(); ns];
@@ -325,6 +391,171 @@ fn coupling_forces_cancel_between_fluid_and_solid() {
         total.norm() <= 1e-10 * magnitude(&on_fluid),
         "pressure: net {total:?} of {}",
         magnitude(&on_fluid)
+    );
+}
+
+/// Strong coupling: with some solid velocities unknowns of the system (elastic particles), drag and adhesion
+/// stay symmetric operators whose diagonal blocks are exact, their rows are the pair forces of Eq. 14–16 on
+/// both phases, and the solve conserves momentum when every solid is an unknown.
+#[test]
+fn strongly_coupled_drag_and_adhesion_are_symmetric_and_conserve_momentum() {
+    use porous_sph::math::Matrix;
+    use porous_sph::model::capillary::Capillary;
+    use porous_sph::model::coupling::SolidUnknowns;
+    use porous_sph::model::drag::Drag;
+    use porous_sph::model::implicit::{self, CgWorkspace, VelocityTerm};
+    const D: usize = 3;
+    let mut mix = Mixture::new(11);
+    let h = mix.kernel.support();
+    let (nf, ns) = (mix.xf.len(), mix.xs.len());
+    let alpha: Vec<Real> = (0..ns).map(|_| 100.0 * mix.rng.next()).collect();
+    let beta: Vec<Real> = (0..ns).map(|_| mix.rng.next()).collect();
+    let mut random = |n: usize| -> Vec<Vector<D>> {
+        (0..n)
+            .map(|_| Vector::<D>::from_fn(|_, _| mix.rng.next() - 0.5))
+            .collect()
+    };
+    let (u, w) = (random(nf + ns), random(nf + ns));
+    let (_, fs, sf, origin) = mix.lists();
+    let state = mix.state();
+    let dt = 1e-3;
+    let dot =
+        |a: &[Vector<D>], b: &[Vector<D>]| a.iter().zip(b).map(|(x, y)| x.dot(y)).sum::<Real>();
+    let scale = |a: &[Vector<D>]| a.iter().map(|x| x.norm()).sum::<Real>();
+
+    // Every second solid particle is an unknown, the others are known (a rigid or fixed body).
+    let solid_of: Vec<usize> = (0..ns).step_by(2).collect();
+    let mut unknown_of = vec![u32::MAX; ns];
+    for (e, &k) in solid_of.iter().enumerate() {
+        unknown_of[k] = e as u32;
+    }
+    let half = SolidUnknowns {
+        offset: nf,
+        solid_of: &solid_of,
+        unknown_of: &unknown_of,
+        to_fluid: &sf,
+        origin: &origin,
+    };
+    let n = nf + solid_of.len();
+    let (u, w) = (&u[..n], &w[..n]);
+    let drag = Drag::new(h, &fs, &state, &mix.mu).with_unknowns(half);
+    let cap = Capillary::new(&fs, &state, &alpha, &beta, dt).with_unknowns(half);
+    let terms: [(&str, &dyn VelocityTerm<D>); 2] = [("drag", &drag), ("capillary", &cap)];
+    for (name, term) in terms {
+        let (mut fu, mut fw) = (vec![Vector::<D>::zeros(); n], vec![Vector::<D>::zeros(); n]);
+        term.add_product(u, &mut fu);
+        term.add_product(w, &mut fw);
+        let (a, b) = (dot(w, &fu), dot(u, &fw));
+        assert!(
+            (a - b).abs() <= 1e-10 * scale(&fu) * scale(w) / n as Real,
+            "{name}: w·Fu = {a:e}, u·Fw = {b:e}"
+        );
+        // Diagonal blocks: F applied to unit vectors of one fluid row and one solid row.
+        let mut diag = vec![Matrix::<D>::zeros(); n];
+        term.add_diagonal(&mut diag);
+        let fluid_row = (0..nf).max_by_key(|&i| fs.range(i).len()).unwrap();
+        for row in [fluid_row, nf, nf + 7] {
+            for c in 0..D {
+                let mut e = vec![Vector::<D>::zeros(); n];
+                e[row][c] = 1.0;
+                let mut fe = vec![Vector::<D>::zeros(); n];
+                term.add_product(&e, &mut fe);
+                let col = diag[row].column(c).into_owned();
+                assert!(
+                    (fe[row] - col).norm() <= 1e-10 * col.norm().max(1e-30),
+                    "{name}: diagonal block of row {row}"
+                );
+            }
+        }
+    }
+    // The system's rows are the pair forces: fluid rows F v + b = the forces of Eq. 16 at v (solid unknowns at
+    // their solved velocities, the others at theirs); solid rows = the reactions.
+    let mut v = u.to_vec();
+    v[..nf].copy_from_slice(&mix.vf);
+    let mut row = vec![Vector::<D>::zeros(); n];
+    drag.add_product(&v, &mut row);
+    drag.add_rhs(&mut row);
+    let mut f = vec![Vector::<D>::zeros(); nf];
+    drag.forces(&v, &mut f);
+    let mut reaction = vec![Vector::<D>::zeros(); ns];
+    drag.reactions(&sf, &origin, &v, &mut reaction);
+    let tol = 1e-10 * scale(&f);
+    assert!(
+        (0..nf).all(|i| (row[i] - f[i]).norm() <= tol),
+        "drag: fluid rows"
+    );
+    assert!(
+        solid_of
+            .iter()
+            .enumerate()
+            .all(|(e, &k)| (row[nf + e] - reaction[k]).norm() <= tol),
+        "drag: solid rows"
+    );
+    let mut row = vec![Vector::<D>::zeros(); n];
+    cap.add_product(&v, &mut row);
+    cap.add_rhs(&mut row);
+    cap.reactions(&sf, &origin, &v, true, &mut reaction);
+    let total: Vector<D> = row[..nf].iter().sum::<Vector<D>>() + reaction.iter().sum::<Vector<D>>();
+    assert!(
+        total.norm() <= 1e-10 * scale(&row),
+        "capillary: fluid rows and reactions net {total:?}"
+    );
+    assert!(
+        solid_of
+            .iter()
+            .enumerate()
+            .all(|(e, &k)| (row[nf + e] - reaction[k]).norm() <= 1e-10 * scale(&row)),
+        "capillary: solid rows"
+    );
+
+    // All solids unknown: drag and adhesion are internal forces and the solve conserves Σ m v + Δt Σ b.
+    let all: Vec<usize> = (0..ns).collect();
+    let all_index: Vec<u32> = (0..ns as u32).collect();
+    let every = SolidUnknowns {
+        offset: nf,
+        solid_of: &all,
+        unknown_of: &all_index,
+        to_fluid: &sf,
+        origin: &origin,
+    };
+    let drag = Drag::new(h, &fs, &state, &mix.mu).with_unknowns(every);
+    let cap = Capillary::new(&fs, &state, &alpha, &beta, dt).with_unknowns(every);
+    let mass: Vec<Real> = mix.mf.iter().chain(&mix.ms).copied().collect();
+    let v_star: Vec<Vector<D>> = mix.vf.iter().chain(&mix.vs).copied().collect();
+    let mut v = v_star.clone();
+    let terms: [&dyn VelocityTerm<D>; 2] = [&drag, &cap];
+    let stats = implicit::solve(
+        &mass,
+        &v_star,
+        dt,
+        &terms,
+        &[0..nf, nf..nf + ns],
+        1e-12,
+        500,
+        &mut CgWorkspace::default(),
+        &mut v,
+    );
+    assert!(stats.converged, "{stats:?}");
+    let momentum = |v: &[Vector<D>]| (0..v.len()).map(|i| v[i] * mass[i]).sum::<Vector<D>>();
+    let (p0, p1) = (momentum(&v_star), momentum(&v));
+    let flow: Real = (0..nf + ns).map(|i| mass[i] * v_star[i].norm()).sum();
+    assert!(
+        (p1 - p0).norm() <= 1e-9 * flow,
+        "momentum {p0:?} -> {p1:?} (scale {flow:e})"
+    );
+    // The relative velocity of the pairs fell: drag at μ_por up to 50 Pa·s and Δt = 1 ms acts.
+    let fs = &fs;
+    let relative = |v: &[Vector<D>]| -> Real {
+        (0..nf)
+            .flat_map(|i| fs.range(i).map(move |p| (i, fs.index(p))))
+            .map(|(i, k)| (v[i] - v[nf + k]).norm_squared())
+            .sum()
+    };
+    assert!(
+        relative(&v) < 0.9 * relative(&v_star),
+        "{} -> {}",
+        relative(&v_star),
+        relative(&v)
     );
 }
 

@@ -10,10 +10,11 @@
 //! `x^{n+1} ≈ x^n + Δt v^{n+1}` (Eq. 15) it splits into the implicit part `−Δt c_ik v_ik^{n+1}` (isotropic,
 //! symmetric negative definite: it stiffens `M − Δt F` and keeps strong adhesion stable) and the right-hand side
 //! `−c_ik x_ik^n`. The stiffness is frozen over the step (kernel and saturation of step n). The pair force is
-//! antisymmetric, so momentum is conserved. Solids are fixed for now: their velocities are known and go to the
-//! right-hand side.
+//! antisymmetric, so momentum is conserved. Known solid velocities (fixed and rigid bodies) go to the right-hand
+//! side; the velocities of elastic bodies are unknowns of the same system ([`SolidUnknowns`]) and the spring then
+//! acts implicitly on both particles of a pair (off-diagonal blocks `+Δt c_ik I` from both sides: symmetric).
 
-use super::coupling::CouplingState;
+use super::coupling::{CouplingState, SolidUnknowns};
 use super::implicit::VelocityTerm;
 use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -49,6 +50,7 @@ pub struct Capillary<'a, const D: usize> {
     /// `c_ik = α(S_k) (m_ik/ρ_ik) W_ik` per fluid–solid pair.
     stiffness: Vec<Real>,
     dt: Real,
+    unknowns: Option<SolidUnknowns<'a, D>>,
 }
 
 impl<'a, const D: usize> Capillary<'a, D> {
@@ -82,7 +84,19 @@ impl<'a, const D: usize> Capillary<'a, D> {
             solid_velocity: inputs.solid_velocity,
             stiffness,
             dt,
+            unknowns: None,
         }
+    }
+
+    /// Makes the solid velocities of `unknowns` unknowns of the system (strong coupling).
+    pub fn with_unknowns(mut self, unknowns: SolidUnknowns<'a, D>) -> Self {
+        self.unknowns = Some(unknowns);
+        self
+    }
+
+    /// The unknown holding solid particle `k`'s velocity, if it is one.
+    fn unknown(&self, k: usize) -> Option<usize> {
+        self.unknowns.as_ref().and_then(|u| u.unknown(k))
     }
 
     /// The adhesion force on every fluid particle at the step's start positions (the explicit variant).
@@ -106,9 +120,9 @@ impl<'a, const D: usize> Capillary<'a, D> {
         }
     }
 
-    /// The force on each solid particle (Eq. 14), `−Σ_i f_{i←k}` with `f_{i←k} = −c_ik (x_ik + Δt' v_ik)` for fluid
-    /// velocities `v` (`Δt' = Δt` for the implicit variant, 0 for the explicit one), written into `out`; `to_fluid`
-    /// and `origin` as for `Drag::reactions`.
+    /// The force on each solid particle (Eq. 14), `−Σ_i f_{i←k}` with `f_{i←k} = −c_ik (x_ik + Δt' v_ik)` for the
+    /// velocities `v` of the system (`Δt' = Δt` for the implicit variant, 0 for the explicit one), written into
+    /// `out`; `to_fluid` and `origin` as for `Drag::reactions`.
     pub fn reactions(
         &self,
         to_fluid: &NeighborList<D>,
@@ -122,8 +136,8 @@ impl<'a, const D: usize> Capillary<'a, D> {
             let mut sum = Vector::<D>::zeros();
             for p in to_fluid.range(k) {
                 let i = to_fluid.index(p);
-                let x = self.fluid_position[i] - self.solid_position[k]
-                    + (v[i] - self.solid_velocity[k]) * h;
+                let vk = self.unknown(k).map_or(self.solid_velocity[k], |j| v[j]);
+                let x = self.fluid_position[i] - self.solid_position[k] + (v[i] - vk) * h;
                 sum += x * self.stiffness[origin[p] as usize];
             }
             *f = sum;
@@ -136,15 +150,38 @@ impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
         "capillary"
     }
 
-    /// `−Δt Σ_k c_ik v_i`.
+    /// `−Δt Σ_k c_ik (v_i − v_k)` in the fluid rows (`v_k` only for solid unknowns), the reaction
+    /// `Δt Σ_i c_ik (v_i − v_k)` in the rows of the solid unknowns.
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
+        let Some(u) = &self.unknowns else {
+            out[..self.fluid_position.len()]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, o)| {
+                    let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
+                    *o -= v[i] * (self.dt * c);
+                });
+            return;
+        };
         out[..self.fluid_position.len()]
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, o)| {
-                let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
-                *o -= v[i] * (self.dt * c);
+                for p in self.neighbors.range(i) {
+                    let vk = u
+                        .unknown(self.neighbors.index(p))
+                        .map_or(Vector::<D>::zeros(), |j| v[j]);
+                    *o -= (v[i] - vk) * (self.dt * self.stiffness[p]);
+                }
             });
+        out[u.rows()].par_iter_mut().enumerate().for_each(|(e, o)| {
+            let k = u.solid_of[e];
+            let Some(j) = u.unknown(k) else { return };
+            for p in u.to_fluid.range(k) {
+                let c = self.stiffness[u.origin[p] as usize];
+                *o += (v[u.to_fluid.index(p)] - v[j]) * (self.dt * c);
+            }
+        });
     }
 
     fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
@@ -155,9 +192,27 @@ impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
                 let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
                 *d -= Matrix::<D>::identity() * (self.dt * c);
             });
+        if let Some(u) = &self.unknowns {
+            diag[u.rows()]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(e, d)| {
+                    let k = u.solid_of[e];
+                    if u.unknown(k).is_none() {
+                        return;
+                    }
+                    let c: Real = u
+                        .to_fluid
+                        .range(k)
+                        .map(|p| self.stiffness[u.origin[p] as usize])
+                        .sum();
+                    *d -= Matrix::<D>::identity() * (self.dt * c);
+                });
+        }
     }
 
-    /// `−Σ_k c_ik (x_ik^n − Δt v_k)`.
+    /// `−Σ_k c_ik (x_ik^n − Δt v_k)` in the fluid rows (`v_k` of known solids only), `Σ_i c_ik x_ik^n` in the rows
+    /// of the solid unknowns.
     fn add_rhs(&self, rhs: &mut [Vector<D>]) {
         rhs[..self.fluid_position.len()]
             .par_iter_mut()
@@ -165,11 +220,25 @@ impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
             .for_each(|(i, b)| {
                 for p in self.neighbors.range(i) {
                     let k = self.neighbors.index(p);
-                    let x = self.fluid_position[i]
-                        - self.solid_position[k]
-                        - self.solid_velocity[k] * self.dt;
+                    let vk = match self.unknown(k) {
+                        Some(_) => Vector::<D>::zeros(),
+                        None => self.solid_velocity[k],
+                    };
+                    let x = self.fluid_position[i] - self.solid_position[k] - vk * self.dt;
                     *b -= x * self.stiffness[p];
                 }
             });
+        if let Some(u) = &self.unknowns {
+            rhs[u.rows()].par_iter_mut().enumerate().for_each(|(e, b)| {
+                let k = u.solid_of[e];
+                if u.unknown(k).is_none() {
+                    return;
+                }
+                for p in u.to_fluid.range(k) {
+                    let x = self.fluid_position[u.to_fluid.index(p)] - self.solid_position[k];
+                    *b += x * self.stiffness[u.origin[p] as usize];
+                }
+            });
+        }
     }
 }

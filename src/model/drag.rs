@@ -11,10 +11,12 @@
 //! `k` is exactly the negative of the force on `i` (momentum is conserved), and for `μ_por` per solid particle the
 //! operator is symmetric negative semi-definite like viscosity's.
 //!
-//! The solids of a scene are fixed for now: their velocities are known (zero or prescribed), so they enter the
-//! right-hand side and only the fluid velocities are unknowns.
+//! The velocities of fixed and rigid bodies are known over the solve and enter the right-hand side; those of
+//! elastic bodies are unknowns of the same system ([`SolidUnknowns`]), and the pair force then enters the rows of
+//! both phases: the fluid row `Σ_k g_ik (v_i − v_k)·x_ik`, the solid row its negative. The operator stays
+//! symmetric (the off-diagonal blocks `−g_ik x_ikᵀ` are the same from both sides, `g_ik ∥ x_ik`).
 
-use super::coupling::CouplingState;
+use super::coupling::{CouplingState, SolidUnknowns};
 use super::implicit::VelocityTerm;
 use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -50,6 +52,7 @@ pub struct Drag<'a, const D: usize> {
     solid_velocity: &'a [Vector<D>],
     /// `2(d+2) μ_por m_i m_k/(ρ̄_i ρ̄_k) ∇W_ik / (‖x_ik‖² + 0.01H²)` per fluid–solid pair.
     pair: Vec<Vector<D>>,
+    unknowns: Option<SolidUnknowns<'a, D>>,
 }
 
 impl<'a, const D: usize> Drag<'a, D> {
@@ -84,7 +87,24 @@ impl<'a, const D: usize> Drag<'a, D> {
             solid_position: inputs.solid_position,
             solid_velocity: inputs.solid_velocity,
             pair,
+            unknowns: None,
         }
+    }
+
+    /// Makes the solid velocities of `unknowns` unknowns of the system (strong coupling).
+    pub fn with_unknowns(mut self, unknowns: SolidUnknowns<'a, D>) -> Self {
+        self.unknowns = Some(unknowns);
+        self
+    }
+
+    /// The unknown holding solid particle `k`'s velocity, if it is one.
+    fn unknown(&self, k: usize) -> Option<usize> {
+        self.unknowns.as_ref().and_then(|u| u.unknown(k))
+    }
+
+    /// Solid particle `k`'s velocity: the solved one in `v` if it is an unknown, else the known one.
+    fn solid_velocity_in(&self, k: usize, v: &[Vector<D>]) -> Vector<D> {
+        self.unknown(k).map_or(self.solid_velocity[k], |j| v[j])
     }
 
     /// The drag force on every fluid particle for fluid velocities `v` (for the explicit variant and for
@@ -100,7 +120,7 @@ impl<'a, const D: usize> Drag<'a, D> {
         for p in self.neighbors.range(i) {
             let k = self.neighbors.index(p);
             let x = self.fluid_position[i] - self.solid_position[k];
-            f += self.pair[p] * (v[i] - self.solid_velocity[k]).dot(&x);
+            f += self.pair[p] * (v[i] - self.solid_velocity_in(k, v)).dot(&x);
         }
         f
     }
@@ -116,8 +136,9 @@ impl<'a, const D: usize> Drag<'a, D> {
         }
     }
 
-    /// The drag force the fluid exerts on each solid particle (Eq. 16's reaction, `−Σ_i f_{i←k}`) for fluid
-    /// velocities `v`, written into `out` (one entry per solid particle). `to_fluid` is the transpose of the
+    /// The drag force the fluid exerts on each solid particle (Eq. 16's reaction, `−Σ_i f_{i←k}`) for the
+    /// velocities `v` of the system (fluid, then solid unknowns), written into `out` (one entry per solid
+    /// particle). `to_fluid` is the transpose of the
     /// fluid–solid lists and `origin` maps its slots to theirs ([`NeighborList::transpose_with_origin`]).
     pub fn reactions(
         &self,
@@ -131,7 +152,8 @@ impl<'a, const D: usize> Drag<'a, D> {
             for p in to_fluid.range(k) {
                 let i = to_fluid.index(p);
                 let x = self.fluid_position[i] - self.solid_position[k];
-                sum -= self.pair[origin[p] as usize] * (v[i] - self.solid_velocity[k]).dot(&x);
+                sum -=
+                    self.pair[origin[p] as usize] * (v[i] - self.solid_velocity_in(k, v)).dot(&x);
             }
             *f = sum;
         });
@@ -143,7 +165,8 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
         "drag"
     }
 
-    /// The part linear in the fluid velocities: `Σ_k g_ik (v_i · x_ik)`.
+    /// The part linear in the unknown velocities: `Σ_k g_ik ((v_i − v_k)·x_ik)` in the fluid rows (`v_k` only
+    /// for solid unknowns) and its reaction in the rows of the solid unknowns.
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
         out[..self.fluid_position.len()]
             .par_iter_mut()
@@ -151,11 +174,24 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
             .for_each(|(i, o)| {
                 let mut f = Vector::<D>::zeros();
                 for p in self.neighbors.range(i) {
-                    let x = self.fluid_position[i] - self.solid_position[self.neighbors.index(p)];
-                    f += self.pair[p] * v[i].dot(&x);
+                    let k = self.neighbors.index(p);
+                    let x = self.fluid_position[i] - self.solid_position[k];
+                    let vk = self.unknown(k).map_or(Vector::<D>::zeros(), |j| v[j]);
+                    f += self.pair[p] * (v[i] - vk).dot(&x);
                 }
                 *o += f;
             });
+        if let Some(u) = &self.unknowns {
+            out[u.rows()].par_iter_mut().enumerate().for_each(|(e, o)| {
+                let k = u.solid_of[e];
+                let Some(j) = u.unknown(k) else { return };
+                for p in u.to_fluid.range(k) {
+                    let i = u.to_fluid.index(p);
+                    let x = self.fluid_position[i] - self.solid_position[k];
+                    *o -= self.pair[u.origin[p] as usize] * (v[i] - v[j]).dot(&x);
+                }
+            });
+        }
     }
 
     fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
@@ -168,6 +204,21 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
                     *d += self.pair[p] * x.transpose();
                 }
             });
+        if let Some(u) = &self.unknowns {
+            diag[u.rows()]
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(e, d)| {
+                    let k = u.solid_of[e];
+                    if u.unknown(k).is_none() {
+                        return;
+                    }
+                    for p in u.to_fluid.range(k) {
+                        let x = self.fluid_position[u.to_fluid.index(p)] - self.solid_position[k];
+                        *d += self.pair[u.origin[p] as usize] * x.transpose();
+                    }
+                });
+        }
     }
 
     /// The part from the known solid velocities: `−Σ_k g_ik (v_k · x_ik)`.
@@ -178,6 +229,9 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
             .for_each(|(i, b)| {
                 for p in self.neighbors.range(i) {
                     let k = self.neighbors.index(p);
+                    if self.unknown(k).is_some() {
+                        continue;
+                    }
                     let x = self.fluid_position[i] - self.solid_position[k];
                     *b -= self.pair[p] * self.solid_velocity[k].dot(&x);
                 }

@@ -576,9 +576,9 @@ impl<const D: usize> ElasticSolid<D> {
     }
 }
 
-/// The elastic term of Eq. 23 over the elastic particles (unknowns `0..n`): implicit part `Δt K`, right-hand side
-/// `f(x^n)` from the last [`ElasticSolid::update`]. Rows of `held` particles (pinned by the scene) are left out:
-/// their velocity is prescribed.
+/// The elastic term of Eq. 23 over the elastic particles, unknowns `offset..offset + n` of the coupled system
+/// (after the fluid's): implicit part `Δt K`, right-hand side `f(x^n)` from the last [`ElasticSolid::update`].
+/// Rows of `held` particles (pinned by the scene) are left out: their velocity is prescribed.
 pub struct ElasticTerm<'a, const D: usize> {
     /// The elastic particles.
     pub solid: &'a ElasticSolid<D>,
@@ -586,8 +586,16 @@ pub struct ElasticTerm<'a, const D: usize> {
     pub forces: &'a [Vector<D>],
     /// Particles whose velocity is prescribed (their rows are left out).
     pub held: &'a [bool],
+    /// Index of the first elastic unknown.
+    pub offset: usize,
     /// Time step.
     pub dt: Real,
+}
+
+impl<const D: usize> ElasticTerm<'_, D> {
+    fn rows(&self) -> std::ops::Range<usize> {
+        self.offset..self.offset + self.held.len()
+    }
 }
 
 impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
@@ -596,9 +604,10 @@ impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
     }
 
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
-        let mut kv = vec![Vector::<D>::zeros(); v.len()];
-        self.solid.add_stiffness_product(v, &mut kv);
-        out.par_iter_mut()
+        let mut kv = vec![Vector::<D>::zeros(); self.held.len()];
+        self.solid.add_stiffness_product(&v[self.rows()], &mut kv);
+        out[self.rows()]
+            .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(kv)
             .zip(self.held)
@@ -610,16 +619,18 @@ impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
     }
 
     fn add_diagonal(&self, diag: &mut [Matrix<D>]) {
-        let mut k = vec![Matrix::<D>::zeros(); diag.len()];
+        let mut k = vec![Matrix::<D>::zeros(); self.held.len()];
         self.solid.add_stiffness_diagonal(&mut k);
-        diag.par_iter_mut()
+        diag[self.rows()]
+            .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(k)
             .for_each(|(d, b)| *d += b * self.dt);
     }
 
     fn add_rhs(&self, rhs: &mut [Vector<D>]) {
-        rhs.par_iter_mut()
+        rhs[self.rows()]
+            .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(self.forces)
             .zip(self.held)

@@ -4,13 +4,15 @@
 //! (M − Δt F) v^{n+1} = M v* + Δt b                                        (Eq. 23)
 //! ```
 //! `v*` is the velocity after external forces, `F` the sum of the implicit parts of all non-pressure forces
-//! (viscosity Eq. 18 now; drag Eq. 16, capillarity Eq. 15 and elasticity Eq. 19 later) and `b` their right-hand
-//! sides. Every term is a [`VelocityTerm`]: it adds its matrix-vector product `F v`, its `D × D` diagonal blocks
+//! (viscosity Eq. 18, drag Eq. 16, capillarity Eq. 15, elasticity Eq. 19) and `b` their right-hand sides. The
+//! unknowns are the fluid velocities followed by those of the elastic solid particles, so that drag and adhesion
+//! between a fluid and a deforming skeleton are implicit on both sides (strong coupling). Every term is a [`VelocityTerm`]: it adds its matrix-vector product `F v`, its `D × D` diagonal blocks
 //! and its right-hand side. For pair forces that are equal and opposite and depend on `v_i − v_j`, `F` is
 //! symmetric negative semi-definite, so `M − Δt F` is symmetric positive definite and CG applies.
 
 use crate::math::{sum_deterministic, Matrix, Real, Vector, MIN_PARALLEL_LEN};
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// One force of the implicit system. Unknowns are indexed `0..n` over all dynamic particles.
 pub trait VelocityTerm<const D: usize>: Sync {
@@ -29,7 +31,7 @@ pub trait VelocityTerm<const D: usize>: Sync {
 pub struct CgStats {
     /// Iterations taken.
     pub iterations: usize,
-    /// Final relative residual `‖r‖ / ‖M v* + Δt b‖`.
+    /// Final relative residual `‖r‖ / ‖M v* + Δt b‖` (with phases, the largest over the phases).
     pub residual: Real,
     /// Whether the tolerance was reached.
     pub converged: bool,
@@ -72,15 +74,41 @@ fn apply<const D: usize>(
         .for_each(|(i, o)| *o = x[i] * mass[i] - *o * dt);
 }
 
+/// The relative residual of each phase, `‖r_P‖ / ‖b_P‖` (a phase without right-hand side is measured against the
+/// whole `‖b‖`), and their maximum: the solve stops when every phase is below the tolerance.
+fn phase_residual<const D: usize>(
+    r: &[Vector<D>],
+    rhs: &[Vector<D>],
+    phases: &[Range<usize>],
+    b_norm: Real,
+) -> Real {
+    if phases.is_empty() {
+        return dot(r, r).sqrt() / b_norm;
+    }
+    phases
+        .iter()
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (rp, bp) = (&r[p.clone()], &rhs[p.clone()]);
+            let b = dot(bp, bp).sqrt();
+            dot(rp, rp).sqrt() / if b > 0.0 { b } else { b_norm }
+        })
+        .fold(0.0, Real::max)
+}
+
 /// Solves Eq. 23 for `v` (which holds the warm start on entry and the solution on exit).
 ///
-/// `v_star` is the velocity after external forces, `mass` the particle masses.
+/// `v_star` is the velocity after external forces, `mass` the particle masses. `phases` splits the unknowns into
+/// the phases of a coupled system (the fluid, then the elastic solids): each phase must reach the tolerance
+/// relative to its own right-hand side, so that a small phase (a sponge next to a tank of water) is solved as
+/// accurately as a large one. An empty `phases` is one phase of all unknowns.
 #[allow(clippy::too_many_arguments)] // the system's parts are distinct inputs; bundling them would hide which is which
 pub fn solve<const D: usize>(
     mass: &[Real],
     v_star: &[Vector<D>],
     dt: Real,
     terms: &[&dyn VelocityTerm<D>],
+    phases: &[Range<usize>],
     tolerance: Real,
     max_iterations: usize,
     work: &mut CgWorkspace<D>,
@@ -148,7 +176,7 @@ pub fn solve<const D: usize>(
         .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
-    let mut residual = dot(r, r).sqrt() / b_norm;
+    let mut residual = phase_residual(r, rhs, phases, b_norm);
     stats.history.push(residual);
     if residual <= tolerance {
         stats.residual = residual;
@@ -177,7 +205,7 @@ pub fn solve<const D: usize>(
             .enumerate()
             .for_each(|(i, ri)| *ri -= ap[i] * alpha);
         stats.iterations += 1;
-        residual = dot(r, r).sqrt() / b_norm;
+        residual = phase_residual(r, rhs, phases, b_norm);
         stats.history.push(residual);
         if residual <= tolerance {
             stats.converged = true;
@@ -242,7 +270,17 @@ mod tests {
         let term = Chain { k: 50.0 };
         let mut v = v_star.clone();
         let mut work = CgWorkspace::default();
-        let stats = solve(&mass, &v_star, 0.1, &[&term], 1e-10, 500, &mut work, &mut v);
+        let stats = solve(
+            &mass,
+            &v_star,
+            0.1,
+            &[&term],
+            &[],
+            1e-10,
+            500,
+            &mut work,
+            &mut v,
+        );
         assert!(stats.converged, "{stats:?}");
         // Residual of the true system.
         let mut fv = vec![Vector::<2>::zeros(); n];

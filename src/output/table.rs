@@ -32,7 +32,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 28] = [
+pub const STEP_COLUMNS: [&str; 26] = [
     "case",
     "step",
     "time",
@@ -51,8 +51,6 @@ pub const STEP_COLUMNS: [&str; 28] = [
     "fluid_particles",
     "inflow_volume",
     "drained_volume",
-    "elastic_cg_iterations",
-    "elastic_cg_residual",
     "neighbors_ms",
     "density_ms",
     "velocity_ms",
@@ -146,8 +144,6 @@ struct StepRows {
     fluid_particles: Vec<u64>,
     inflow_volume: Vec<Real>,
     drained_volume: Vec<Real>,
-    elastic_cg_iterations: Vec<u32>,
-    elastic_cg_residual: Vec<Real>,
     neighbors_ms: Vec<Real>,
     density_ms: Vec<Real>,
     velocity_ms: Vec<Real>,
@@ -186,12 +182,6 @@ impl StepRows {
         self.fluid_particles.push(s.fluid_particles as u64);
         self.inflow_volume.push(s.inflow_volume);
         self.drained_volume.push(s.drained_volume);
-        let (elastic_iterations, elastic_residual) = s
-            .elastic
-            .as_ref()
-            .map_or((0, 0.0), |cg| (cg.iterations as u32, cg.residual));
-        self.elastic_cg_iterations.push(elastic_iterations);
-        self.elastic_cg_residual.push(elastic_residual);
         let t = &s.timing;
         self.neighbors_ms.push(t.neighbors_ms);
         self.density_ms.push(t.density_ms);
@@ -225,16 +215,14 @@ impl StepRows {
             Column::new(c[15].into(), &self.fluid_particles[from..]),
             Column::new(c[16].into(), &self.inflow_volume[from..]),
             Column::new(c[17].into(), &self.drained_volume[from..]),
-            Column::new(c[18].into(), &self.elastic_cg_iterations[from..]),
-            Column::new(c[19].into(), &self.elastic_cg_residual[from..]),
-            Column::new(c[20].into(), &self.neighbors_ms[from..]),
-            Column::new(c[21].into(), &self.density_ms[from..]),
-            Column::new(c[22].into(), &self.velocity_ms[from..]),
-            Column::new(c[23].into(), &self.pressure_ms[from..]),
-            Column::new(c[24].into(), &self.integrate_ms[from..]),
-            Column::new(c[25].into(), &self.porous_ms[from..]),
-            Column::new(c[26].into(), &self.elastic_ms[from..]),
-            Column::new(c[27].into(), &self.wall_ms[from..]),
+            Column::new(c[18].into(), &self.neighbors_ms[from..]),
+            Column::new(c[19].into(), &self.density_ms[from..]),
+            Column::new(c[20].into(), &self.velocity_ms[from..]),
+            Column::new(c[21].into(), &self.pressure_ms[from..]),
+            Column::new(c[22].into(), &self.integrate_ms[from..]),
+            Column::new(c[23].into(), &self.porous_ms[from..]),
+            Column::new(c[24].into(), &self.elastic_ms[from..]),
+            Column::new(c[25].into(), &self.wall_ms[from..]),
         ])
     }
 }

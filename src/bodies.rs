@@ -21,7 +21,10 @@
 use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector};
 use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame, SaturationResponse};
+use crate::model::skeleton_pressure::{SkeletonPressure, SkeletonStats, SkeletonView};
+use crate::neighbors::NeighborList;
 use crate::particles::SolidParticles;
+use crate::scene::PressureSolverSettings;
 use crate::scene::{Boundary, BoxShape, TankShape};
 
 /// A rigid body made of solid particles `first..first + offsets.len()`.
@@ -221,18 +224,22 @@ pub struct ElasticBodies<const D: usize> {
     /// For each solid particle, its elastic index if its velocity is an unknown (elastic and not pinned), else
     /// `u32::MAX`.
     unknown_index: Vec<u32>,
+    /// The skeleton pressure that keeps the pores from closing beyond their limit (Eq. 5, 8).
+    skeleton: SkeletonPressure<D>,
     /// Largest strain norm `‖ε‖` of the last step.
     pub max_strain: Real,
 }
 
 impl<const D: usize> ElasticBodies<D> {
-    /// The elastic particles `index` of `solid` with per-particle Lamé parameters `lame` and pinned flags `held`;
-    /// their current positions are the rest state.
+    /// The elastic particles `index` of `solid` with per-particle Lamé parameters `lame`, pinned flags `held` and
+    /// skeleton rest densities `rest_density` (see [`crate::model::skeleton_pressure`]); their current positions
+    /// are the rest state.
     pub fn new(
         solid: &SolidParticles<D>,
         index: Vec<usize>,
         lame: &[Lame],
         held: Vec<bool>,
+        rest_density: Vec<Real>,
         kernel: &CubicSpline<D>,
     ) -> Self {
         let rest: Vec<Vector<D>> = index.iter().map(|&k| solid.position[k]).collect();
@@ -258,6 +265,7 @@ impl<const D: usize> ElasticBodies<D> {
             mass: vec![0.0; n],
             v_star: vec![Vector::<D>::zeros(); n],
             dv: vec![Vector::<D>::zeros(); n],
+            skeleton: SkeletonPressure::new(rest_density),
             max_strain: 0.0,
         }
     }
@@ -385,6 +393,36 @@ impl<const D: usize> ElasticBodies<D> {
                 v[e]
             };
         }
+    }
+
+    /// The skeleton pressure solve (Eq. 5, 6, 8) on the velocities the coupled solve left in `solid`, which it
+    /// corrects; `neighbors` are the solid–solid lists of the current positions (self left out), `w_zero` the
+    /// kernel's `W(0)`.
+    pub fn solve_skeleton_pressure(
+        &mut self,
+        solid: &mut SolidParticles<D>,
+        neighbors: &NeighborList<D>,
+        w_zero: Real,
+        settings: &PressureSolverSettings,
+        dt: Real,
+    ) -> SkeletonStats {
+        let view = SkeletonView {
+            index: &self.index,
+            elastic_index: &self.elastic_index,
+            held: &self.held,
+            neighbors,
+            w_zero,
+            body: &solid.body,
+            mass: &solid.mass,
+            volume: &solid.volume,
+        };
+        self.skeleton
+            .solve(&view, &mut solid.velocity, settings, dt)
+    }
+
+    /// Skeleton pressures of the last solve, per elastic particle.
+    pub fn skeleton_pressure(&self) -> &[Real] {
+        self.skeleton.pressure()
     }
 
     /// Ends the step: adds `Δt f/m` with `explicit` forces per solid particle (drag and adhesion of the explicit

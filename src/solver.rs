@@ -24,6 +24,7 @@ use crate::math::{
     max_along, max_deterministic, sum_deterministic, vector_from_slice, Matrix, Real, Vector,
 };
 use crate::model::elasticity::{Lame, SaturationResponse, DEFAULT_HOURGLASS_CONTROL};
+use crate::model::skeleton_pressure::SkeletonStats;
 use crate::model::{capillary, coupling, density, drag, elasticity, implicit, pressure, viscosity};
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
@@ -74,6 +75,8 @@ pub struct StepStats {
     pub drained_volume: Real,
     /// Per porous body, in scene order.
     pub bodies: Vec<BodyStats>,
+    /// The skeleton pressure solve of the elastic bodies (`None` without elastic bodies).
+    pub skeleton: Option<SkeletonStats>,
     /// Wall-clock milliseconds of the parts of the step.
     pub timing: StepTiming,
 }
@@ -207,6 +210,8 @@ pub struct Simulation<const D: usize> {
     solid_grid: Grid<D>,
     fluid_solid: NeighborList<D>,
     solid_fluid: NeighborList<D>,
+    /// Solid–solid lists of deforming bodies (empty without elastic bodies).
+    solid_solid: NeighborList<D>,
     /// For each slot of `solid_fluid`, the slot of the same pair in `fluid_solid`.
     solid_fluid_origin: Vec<u32>,
     /// `Σ_l V_l W_kl` per solid particle (fixed bodies: computed once).
@@ -505,6 +510,7 @@ impl<const D: usize> Simulation<D> {
             solid_grid,
             fluid_solid: NeighborList::default(),
             solid_fluid: NeighborList::default(),
+            solid_solid: NeighborList::default(),
             solid_fluid_origin: Vec::new(),
             solid_volume_sum,
             solid_drag,
@@ -706,11 +712,11 @@ impl<const D: usize> Simulation<D> {
             if self.elastic.is_some() {
                 // Deforming bodies: Σ_l V_l W_kl and Eq. 3 change with the positions.
                 let s = &self.solid.position;
-                let mut solid_solid = NeighborList::build(s, s, &self.solid_grid, h, true);
-                solid_solid.cache_kernel(s, s, &self.kernel);
+                self.solid_solid = NeighborList::build(s, s, &self.solid_grid, h, true);
+                self.solid_solid.cache_kernel(s, s, &self.kernel);
                 density::solid_volume_sum(
                     &self.solid.volume,
-                    &solid_solid,
+                    &self.solid_solid,
                     self.kernel.w_zero(),
                     &mut self.solid_volume_sum,
                 );
@@ -1298,6 +1304,15 @@ impl<const D: usize> Simulation<D> {
         self.update_densities();
         let t2 = Instant::now();
         let velocity = self.solve_velocities(dt);
+        let skeleton = self.elastic.as_mut().map(|e| {
+            e.solve_skeleton_pressure(
+                &mut self.solid,
+                &self.solid_solid,
+                self.kernel.w_zero(),
+                &self.settings.pressure,
+                dt,
+            )
+        });
         let t3 = Instant::now();
         let pressure = self.solve_pressure(dt);
         let t4 = Instant::now();
@@ -1367,6 +1382,7 @@ impl<const D: usize> Simulation<D> {
                     / self.solid.len() as Real
             },
             bodies,
+            skeleton,
             fluid_particles: self.fluid.len(),
             inflow_volume: self.sources.added_volume,
             drained_volume: self.sources.drained_volume,
@@ -1432,6 +1448,7 @@ fn elastic_bodies<const D: usize>(
     let mut held = Vec::new();
     let mut response = Vec::new();
     let mut hourglass = Vec::new();
+    let mut rest_density = Vec::new();
     for (k, &b) in solid.body.iter().enumerate() {
         let body = &scene.porous_bodies[b as usize];
         if body.kind != BodyKind::Elastic {
@@ -1444,6 +1461,13 @@ fn elastic_bodies<const D: usize>(
             stiffness_change_mu: body.stiffness_change_mu,
         });
         hourglass.push(body.hourglass_control.unwrap_or(DEFAULT_HOURGLASS_CONTROL));
+        // Compressible pores: the skeleton material's own density ρ_s⁰ is the limit; incompressible pores: the
+        // rest bulk density (1 − φ) ρ_s⁰ = m/V.
+        rest_density.push(if body.compressible_pores.unwrap_or(true) {
+            body.solid_density
+        } else {
+            solid.mass[k] / solid.volume[k]
+        });
         lame.push(Lame::from_young_poisson(
             body.youngs_modulus.unwrap_or(0.0),
             body.poisson_ratio.unwrap_or(0.3),
@@ -1456,7 +1480,7 @@ fn elastic_bodies<const D: usize>(
         );
     }
     (!index.is_empty()).then(|| {
-        let mut e = ElasticBodies::new(solid, index, &lame, held, kernel);
+        let mut e = ElasticBodies::new(solid, index, &lame, held, rest_density, kernel);
         e.set_response(response);
         e.set_hourglass(hourglass);
         e

@@ -236,6 +236,16 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "porous_bodies[0].hourglass_control",
         ),
         (
+            "compressible_pores_on_fixed_body",
+            body(", \"compressible_pores\": false"),
+            "porous_bodies[0].compressible_pores",
+        ),
+        (
+            "compressible_pores_not_a_bool",
+            body(", \"kind\": \"elastic\", \"youngs_modulus\": 1e5, \"compressible_pores\": 1"),
+            "compressible_pores",
+        ),
+        (
             "moving_box_without_path",
             variant(
                 "\"boundaries\": [",

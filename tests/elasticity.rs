@@ -6,8 +6,9 @@ use porous_sph::math::Real;
 use porous_sph::scene::Scene;
 use porous_sph::solver::Simulation;
 
-/// A 2D column `[0.1, 0.2] × [0, height]` of dry elastic material (density 1000 kg/m³, ν = 0) whose two lowest
-/// rows are pinned, in an open tank without fluid.
+/// A 2D column `[0.1, 0.2] × [0, height]` of dry porous elastic material (bulk density 1000 kg/m³: φ = 0.5,
+/// ρ_s = 2000, compressible pores far from closing), ν = 0, whose two lowest rows are pinned, in an open tank
+/// without fluid.
 fn column_2d(r: Real, height: Real, young: Real, end: Real) -> Scene {
     Scene::from_json(&format!(
         r#"{{
@@ -17,7 +18,7 @@ fn column_2d(r: Real, height: Real, young: Real, end: Real) -> Scene {
         "fluid_blocks": [],
         "velocity_solver": {{"tolerance": 1e-8, "max_iterations": 500}},
         "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.0], "max": [0.2, {height}]}}}},
-            "porosity": 0.0, "solid_density": 1000.0, "kind": "elastic", "youngs_modulus": {young},
+            "porosity": 0.5, "solid_density": 2000.0, "kind": "elastic", "youngs_modulus": {young},
             "poisson_ratio": 0.0, "pinned": {{"min": [0.1, 0.0], "max": [0.2, {pin}]}}}}],
         "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.3, {top}], "open_top": true}}}}]
     }}"#,
@@ -87,7 +88,7 @@ fn a_pinned_3d_column_shortens_under_its_own_weight_as_linear_elasticity_predict
         "fluid_blocks": [],
         "velocity_solver": {{"tolerance": 1e-8, "max_iterations": 500}},
         "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.1, 0.0], "max": [0.16, 0.16, {height}]}}}},
-            "porosity": 0.0, "solid_density": 1000.0, "kind": "elastic", "youngs_modulus": {young},
+            "porosity": 0.5, "solid_density": 2000.0, "kind": "elastic", "youngs_modulus": {young},
             "poisson_ratio": 0.0, "pinned": {{"min": [0.1, 0.1, 0.0], "max": [0.16, 0.16, 0.02]}}}}],
         "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.3, 0.3, 0.4], "open_top": true}}}}]
     }}"#

@@ -5,9 +5,10 @@ use porous_sph::math::{Real, Vector};
 use porous_sph::scene::Scene;
 use porous_sph::solver::Simulation;
 
-/// A weightless dry elastic block `[0.1, 0.2] × [0, 0.1]` (r = 5 mm, ν = 0.3, plane strain) on the floor of a tank,
-/// a frictionless plate touching its top that moves down by `squeeze` over 1 s and then holds.
-fn pressed_block(squeeze: Real) -> Scene {
+/// A weightless dry porous elastic block `[0.1, 0.2] × [0, 0.1]` (r = 5 mm, ν = 0.3, plane strain) of porosity
+/// `porosity` with compressible or incompressible pores on the floor of a tank, a frictionless plate touching its
+/// top that moves down by `squeeze` over 1 s and then holds.
+fn pressed_block(squeeze: Real, porosity: Real, compressible: bool) -> Scene {
     Scene::from_json(&format!(
         r#"{{
         "dim": 2, "particle_radius": 0.005, "end_time": 1.6, "gravity": [0.0, 0.0],
@@ -16,8 +17,8 @@ fn pressed_block(squeeze: Real) -> Scene {
         "fluid_blocks": [],
         "velocity_solver": {{"tolerance": 1e-8, "max_iterations": 500}},
         "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.0], "max": [0.2, 0.1]}}}},
-            "porosity": 0.0, "solid_density": 1000.0, "kind": "elastic", "youngs_modulus": 1e5,
-            "poisson_ratio": 0.3}}],
+            "porosity": {porosity}, "solid_density": 2000.0, "kind": "elastic", "youngs_modulus": 1e5,
+            "poisson_ratio": 0.3, "compressible_pores": {compressible}}}],
         "boundaries": [
             {{"tank": {{"min": [0.0, 0.0], "max": [0.3, 0.3], "open_top": true}}}},
             {{"moving_box": {{"min": [0.05, 0.1], "max": [0.25, 0.13],
@@ -57,10 +58,13 @@ fn affine_fit(rest: &[Vector<2>], x: &[Vector<2>], margin: Real) -> (Matrix2<Rea
     (fit, rms)
 }
 
-/// Squeezes the block by `squeeze` with hourglass control `alpha`: the top row's height, the plate face's and the
-/// interior's affine fit.
+/// Squeezes the block (φ = 0.5, compressible pores) by `squeeze` with hourglass control `alpha`: the top row's
+/// height, the plate face's and the interior's affine fit.
 fn squeeze(squeeze: Real, alpha: Real) -> (Real, Real, Matrix2<Real>, Real) {
-    let mut scene = pressed_block(squeeze);
+    squeeze_block(pressed_block(squeeze, 0.5, true), alpha)
+}
+
+fn squeeze_block(mut scene: Scene, alpha: Real) -> (Real, Real, Matrix2<Real>, Real) {
     scene.porous_bodies[0].hourglass_control = Some(alpha);
     let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
     assert_eq!(sim.moving_walls().len(), 1);
@@ -166,5 +170,84 @@ fn a_plate_lowered_into_water_raises_the_level_by_the_volume_it_displaces_and_st
     assert!(
         (measured - expected).abs() < 2.0 * r,
         "level {measured} m beside the plate, volume conservation predicts {expected} m"
+    );
+}
+
+/// The volume ratio the SPH density of Eq. 3 reports for an interior particle of the lattice (spacing `2r`,
+/// volumes normalised so that `Σ V W = 1` at rest) deformed affinely by `f`: `Σ W(X) / Σ W(F X)`. It differs
+/// from `det F` by the kernel sum's error for a stretched lattice: how well a volume constraint on the SPH
+/// density can hold `det F` at this resolution.
+fn sph_volume_ratio(f: &Matrix2<Real>, r: Real) -> Real {
+    let kernel = porous_sph::kernel::CubicSpline::<2>::for_particle_radius(r);
+    let (mut rest, mut deformed) = (0.0, 0.0);
+    for i in -6..=6 {
+        for j in -6..=6 {
+            let x = Vector::<2>::new(i as Real, j as Real) * (2.0 * r);
+            rest += kernel.w(&x);
+            deformed += kernel.w(&(f * x));
+        }
+    }
+    rest / deformed
+}
+
+/// Incompressible pores (`compressible_pores: false`, Eq. 5 with the rest bulk density): the block squeezed by
+/// the plate keeps its volume and spreads sideways instead of compressing as ν = 0.3 alone would let it.
+#[test]
+fn a_block_with_incompressible_pores_keeps_its_volume_when_squeezed() {
+    let r = 0.005;
+    let (_, _, fit, _) = squeeze_block(pressed_block(0.01, 0.5, false), 5.0);
+    let (ex, ey) = (fit[(0, 0)] - 1.0, fit[(1, 1)] - 1.0);
+    let (area, sph) = (fit.determinant(), sph_volume_ratio(&fit, r));
+    let (_, _, free, _) = squeeze(0.01, 5.0);
+    eprintln!(
+        "incompressible pores: ε_yy {ey:.4}, ε_xx {ex:.4}, interior area ratio {area:.5} (SPH density's \
+         volume ratio {sph:.5}; compressible pores: {:.5})",
+        free.determinant()
+    );
+    assert!(ey < -0.08, "the block was not compressed: ε_yy = {ey}");
+    // The skeleton pressure holds the SPH density at its rest value (average error 5e-4); the SPH density of a
+    // lattice stretched like this one differs from det F by 0.3 % (`sph_volume_ratio`, printed), so the area is
+    // checked to 0.5 %, where ν = 0.3 alone gives an area 6 % smaller.
+    assert!(
+        (sph - area).abs() < 0.005,
+        "lattice sum {sph} vs area {area}"
+    );
+    assert!((area - 1.0).abs() < 0.005, "interior area ratio {area}");
+    assert!(
+        free.determinant() < 0.95,
+        "compressible pores: {}",
+        free.determinant()
+    );
+}
+
+/// Compressible pores (the default): the pores may close but the skeleton material not. Squeezed 20 %, a block
+/// of porosity 0.5 loses 13 % of its area (pores closing, ν = 0.3), one of porosity 0.1 only its pore volume:
+/// Eq. 5 with `ρ⁰ = ρ_s⁰` keeps it at `1 − φ = 0.9` and it spreads instead.
+#[test]
+fn a_sponge_squeezed_beyond_its_pore_volume_keeps_its_skeleton_volume() {
+    let r = 0.005;
+    let (_, _, free, _) = squeeze_block(pressed_block(0.02, 0.5, true), 5.0);
+    let (_, _, fit, _) = squeeze_block(pressed_block(0.02, 0.1, true), 5.0);
+    let (area, sph) = (fit.determinant(), sph_volume_ratio(&fit, r));
+    eprintln!(
+        "squeezed 20 %: interior area ratio {:.4} at φ = 0.5; {area:.4} at φ = 0.1 (SPH density's volume \
+         ratio {sph:.4}, limit 0.9), ε_yy {:.4}, ε_xx {:.4}",
+        free.determinant(),
+        fit[(1, 1)] - 1.0,
+        fit[(0, 0)] - 1.0
+    );
+    assert!(
+        free.determinant() < 0.9,
+        "φ = 0.5: area {}",
+        free.determinant()
+    );
+    // As above: the area to 0.5 % of the limit (the lattice sum's gap to det F is printed).
+    assert!(
+        (sph - area).abs() < 0.005,
+        "lattice sum {sph} vs area {area}"
+    );
+    assert!(
+        area > 0.9 * (1.0 - 0.005),
+        "φ = 0.1: interior area ratio {area} (limit 0.9)"
     );
 }

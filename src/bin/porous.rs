@@ -149,12 +149,17 @@ fn check(path: &std::path::Path) -> ExitCode {
                 });
                 println!(
                     "      elastic: E {e:.4e} Pa, ν {}, {pinned} pinned particles, bloating {}, ζ_λ {}, ζ_μ {}, \
-                     hourglass control {}",
+                     hourglass control {}, {} pores",
                     spec.poisson_ratio.unwrap_or(0.3),
                     spec.bloating,
                     spec.stiffness_change_lambda,
                     spec.stiffness_change_mu,
                     spec.hourglass_control.unwrap_or(DEFAULT_HOURGLASS_CONTROL),
+                    if spec.compressible_pores.unwrap_or(true) {
+                        "compressible"
+                    } else {
+                        "incompressible"
+                    },
                 );
             }
         }

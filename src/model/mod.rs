@@ -6,6 +6,8 @@
 //! - [`implicit`]: the strongly coupled matrix-free velocity operator of Eq. 23 and its preconditioned CG.
 //! - [`drag`] (Eq. 16), [`capillary`] (Eq. 11–15), [`coupling`]: the fluid–solid coupling terms of Eq. 23.
 //! - [`elasticity`]: corotated linear SPH elasticity, Eq. 19–20, as a term of Eq. 23.
+//! - [`skeleton_pressure`]: the pressure of a deforming skeleton, Eq. 5, 6 and 8 for the solid phase (compressible
+//!   or incompressible pores).
 
 pub mod capillary;
 pub mod coupling;
@@ -14,4 +16,5 @@ pub mod drag;
 pub mod elasticity;
 pub mod implicit;
 pub mod pressure;
+pub mod skeleton_pressure;
 pub mod viscosity;

@@ -32,7 +32,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 26] = [
+pub const STEP_COLUMNS: [&str; 28] = [
     "case",
     "step",
     "time",
@@ -51,6 +51,8 @@ pub const STEP_COLUMNS: [&str; 26] = [
     "fluid_particles",
     "inflow_volume",
     "drained_volume",
+    "skeleton_iterations",
+    "skeleton_density_error_max",
     "neighbors_ms",
     "density_ms",
     "velocity_ms",
@@ -144,6 +146,8 @@ struct StepRows {
     fluid_particles: Vec<u64>,
     inflow_volume: Vec<Real>,
     drained_volume: Vec<Real>,
+    skeleton_iterations: Vec<u32>,
+    skeleton_density_error_max: Vec<Real>,
     neighbors_ms: Vec<Real>,
     density_ms: Vec<Real>,
     velocity_ms: Vec<Real>,
@@ -182,6 +186,12 @@ impl StepRows {
         self.fluid_particles.push(s.fluid_particles as u64);
         self.inflow_volume.push(s.inflow_volume);
         self.drained_volume.push(s.drained_volume);
+        let (iterations, error) = s
+            .skeleton
+            .as_ref()
+            .map_or((0, 0.0), |k| (k.iterations as u32, k.density_error_max));
+        self.skeleton_iterations.push(iterations);
+        self.skeleton_density_error_max.push(error);
         let t = &s.timing;
         self.neighbors_ms.push(t.neighbors_ms);
         self.density_ms.push(t.density_ms);
@@ -215,14 +225,16 @@ impl StepRows {
             Column::new(c[15].into(), &self.fluid_particles[from..]),
             Column::new(c[16].into(), &self.inflow_volume[from..]),
             Column::new(c[17].into(), &self.drained_volume[from..]),
-            Column::new(c[18].into(), &self.neighbors_ms[from..]),
-            Column::new(c[19].into(), &self.density_ms[from..]),
-            Column::new(c[20].into(), &self.velocity_ms[from..]),
-            Column::new(c[21].into(), &self.pressure_ms[from..]),
-            Column::new(c[22].into(), &self.integrate_ms[from..]),
-            Column::new(c[23].into(), &self.porous_ms[from..]),
-            Column::new(c[24].into(), &self.elastic_ms[from..]),
-            Column::new(c[25].into(), &self.wall_ms[from..]),
+            Column::new(c[18].into(), &self.skeleton_iterations[from..]),
+            Column::new(c[19].into(), &self.skeleton_density_error_max[from..]),
+            Column::new(c[20].into(), &self.neighbors_ms[from..]),
+            Column::new(c[21].into(), &self.density_ms[from..]),
+            Column::new(c[22].into(), &self.velocity_ms[from..]),
+            Column::new(c[23].into(), &self.pressure_ms[from..]),
+            Column::new(c[24].into(), &self.integrate_ms[from..]),
+            Column::new(c[25].into(), &self.porous_ms[from..]),
+            Column::new(c[26].into(), &self.elastic_ms[from..]),
+            Column::new(c[27].into(), &self.wall_ms[from..]),
         ])
     }
 }

@@ -421,6 +421,12 @@ pub struct PorousBody {
     /// penalty on the non-affine part of the motion that keeps zero-energy modes out (`model::elasticity`).
     #[serde(default)]
     pub hourglass_control: Option<Real>,
+    /// Elastic bodies: whether the pores may close under compression (a sponge, default `true`: the body's
+    /// volume may fall to `(1 − φ)` of its rest volume, the skeleton material's own) or not (`false`: wood,
+    /// compact soil; the body keeps its volume). Enforced by the skeleton pressure (Eq. 5 and 8,
+    /// `model::skeleton_pressure`).
+    #[serde(default)]
+    pub compressible_pores: Option<bool>,
 }
 
 impl PorousBody {
@@ -444,6 +450,7 @@ impl PorousBody {
             stiffness_change_lambda: 0.0,
             stiffness_change_mu: 0.0,
             hourglass_control: None,
+            compressible_pores: None,
         }
     }
 }

@@ -435,6 +435,7 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             ("stiffness_change_lambda", b.stiffness_change_lambda != 0.0),
             ("stiffness_change_mu", b.stiffness_change_mu != 0.0),
             ("hourglass_control", b.hourglass_control.is_some()),
+            ("compressible_pores", b.compressible_pores.is_some()),
         ] {
             if given && !elastic {
                 return Err(SceneError::invalid(

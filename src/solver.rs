@@ -1083,7 +1083,6 @@ impl<const D: usize> Simulation<D> {
     /// body if the point it maps to in the rest configuration, `X_k + F_k⁻¹ (x − x_k)` through its nearest elastic
     /// particle `k` of that body within `H`, lies in the body's shape.
     fn body_stats(&self) -> Vec<BodyStats> {
-        use rayon::prelude::*;
         let n = self.bodies.len();
         let body = &self.solid.body;
         let buoyancy = bodies::sum_per_body(&self.solid_pressure_force, body, n);
@@ -1110,10 +1109,7 @@ impl<const D: usize> Simulation<D> {
                     .elastic
                     .as_ref()
                     .zip(deformation.as_ref())
-                    .filter(|(e, _)| {
-                        (0..self.solid.len())
-                            .any(|k| body[k] as usize == b && e.elastic_index(k).is_some())
-                    });
+                    .filter(|(e, _)| e.index.iter().any(|&k| body[k] as usize == b));
                 let inside = |i: usize| -> bool {
                     let x = self.fluid.position[i];
                     match elastic {
@@ -1140,11 +1136,14 @@ impl<const D: usize> Simulation<D> {
                             .contains(&rigid.map_or(x, |r| r.to_initial_frame(&x))),
                     }
                 };
-                let absorbed = (0..self.fluid.len())
-                    .into_par_iter()
-                    .filter(|&i| inside(i))
-                    .map(|i| self.fluid.mass[i] / rho0)
-                    .sum::<Real>();
+                // A deterministic sum: the absorbed volume is the same to the last digit run to run.
+                let absorbed = sum_deterministic(self.fluid.len(), |i| {
+                    if inside(i) {
+                        self.fluid.mass[i] / rho0
+                    } else {
+                        0.0
+                    }
+                });
                 let (solid_volume, pore_volume) = match elastic {
                     Some((e, (_, j))) => (0..self.solid.len())
                         .filter(|&k| body[k] as usize == b)

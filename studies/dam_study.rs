@@ -463,7 +463,9 @@ impl<'a> DamProbe<'a> {
     }
 
     /// Height of the exit point: the top of the water film leaving the downstream face (fluid particles between
-    /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count). `None` while no
+    /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count), measured like
+    /// the phreatic line: the water of a particle reaches `r` above its centre (a bin saturated to its top row
+    /// reaches `y + r` in `phreatic_line`), so the film's top is that particle's centre plus `r`. `None` while no
     /// water leaves the face.
     fn exit_height<const D: usize>(&self, sim: &Simulation<D>) -> Option<Real> {
         let dam = &self.geometry.dam;
@@ -481,7 +483,7 @@ impl<'a> DamProbe<'a> {
             .map(|x| x[D - 1])
             .collect();
         heights.sort_by(|a, b| b.total_cmp(a));
-        heights.get(2).copied()
+        heights.get(2).map(|y| y + r)
     }
 
     /// Seepage discharge per unit width through the vertical section `x = section.0` (m²/s).

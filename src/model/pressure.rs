@@ -343,6 +343,14 @@ fn interpolate_pore_pressure<const D: usize>(
     });
 }
 
+/// Weights of the pore-pressure path in the fluid rows' Jacobi diagonal (see [`add_pore_pressure_diagonal`]): the
+/// full bound where the pore water is under-resolved (local fluid fraction below `(2/3)^D`, pore spacing beyond
+/// 0.75 H, as in `Simulation::warnings`), a quarter of it elsewhere. Measured with one weight everywhere: 0.05
+/// already stops the first-step divergence of sparse pore water; 2 over-damps Jacobi so that the solve meets the
+/// average tolerance with pores still under-compressed (porosity study, 3D φ = 0.4: mean Eq. 4 density 1.2e-3 below
+/// ρ⁰; 0.5 gives 8e-5 below), but 0.5 and 1 let a 2D φ = 0.3 block (under-resolved) blow up at step 13 and 17.
+pub const PORE_PRESSURE_DIAGONAL: (Real, Real) = (2.0, 0.5);
+
 /// Adds to each fluid row's Jacobi diagonal a bound on how much its own pressure changes its density through the
 /// pore pressures `p_k` it takes part in (the Shepard average of [`interpolate_pore_pressure`], so
 /// `∂p_k/∂p_i = θ_ki = V_i W_ki / Σ_i' V_i' W_ki'`). The plain IISPH diagonal misses this path. For sparse pore
@@ -379,9 +387,10 @@ fn add_pore_pressure_diagonal<const D: usize>(
     let den = &*pore_weight;
     diagonal.par_iter_mut().enumerate().for_each(|(i, a_ii)| {
         let v_i = fluid.mass[i] / fluid.density[i];
-        let (mut t, mut u) = (0.0, 0.0);
+        let (mut t, mut u, mut skeleton) = (0.0, 0.0, 0.0);
         for q in from_fluid.range(i) {
             let k = from_fluid.index(q);
+            skeleton += set.volume[k] * from_fluid.w(q);
             let g = from_fluid.grad_w(q).norm();
             u += fluid.rest_density * set.volume[k] * g;
             if den[k] > 0.0 {
@@ -394,7 +403,10 @@ fn add_pore_pressure_diagonal<const D: usize>(
         for q in fluid.fluid.range(i) {
             u += fluid.mass[fluid.fluid.index(q)] * fluid.fluid.grad_w(q).norm();
         }
-        *a_ii -= 2.0 * dt * dt * t * u;
+        let sparse = 1.0 - skeleton < (2.0 as Real / 3.0).powi(D as i32);
+        let (under_resolved, resolved) = PORE_PRESSURE_DIAGONAL;
+        let weight = if sparse { under_resolved } else { resolved };
+        *a_ii -= weight * dt * dt * t * u;
     });
 }
 

@@ -11,10 +11,13 @@
 //! - while the plate moves, the absorbed volume decreases: no rise above its running minimum;
 //!
 //! both up to the volume of pore water in a surface layer `surface_layer` particle radii thick (the count of
-//! particle centres inside the deformed shape is uncertain there: measured, the excess falls from 5.7 % of the
-//! initial pore volume at r = 5 mm to 2.6 % at r = 2.5 mm, about a quarter of a radius of surface);
+//! particle centres inside the deformed shape is uncertain there: measured, the excess falls from 6.7 % of the
+//! initial pore volume at r = 5 mm to 3.0 % at r = 2.5 mm, about a quarter of a radius of surface);
 //! - after the squeeze the sponge has given up at least half of the water its pores lost room for;
-//! - the fluid's mass is conserved exactly (no inflow or drain: the same particles, the same masses).
+//! - the fluid's mass is conserved exactly (no inflow or drain: the same particles, the same masses);
+//! - the coupled fluid + solid velocity solve converges in every step. Its CG iterations per step are printed
+//!   beside those of the same scene with the sponge fixed and the plate at rest (`squeeze_fixed`: no elastic
+//!   rows in the system): 5.7 against 1.0 at r = 5 mm, 10.3 against 2.0 at r = 2.5 mm.
 //!
 //! **Swell.** A saturated free block with `bloating = β` in water: its volume grows to `(1 + β S)^D` of the rest
 //! volume at mean saturation `S` (Eq. 21, `β` the free linear swelling strain), within 20 %.

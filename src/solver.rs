@@ -909,7 +909,9 @@ impl<const D: usize> Simulation<D> {
                 None => c,
             }
         });
-        self.porous_ms += ms_since(t);
+        if self.has_solids() {
+            self.porous_ms += ms_since(t);
+        }
         let visc = need_visc.then(|| {
             viscosity::Viscosity::new(
                 self.settings.viscosity,

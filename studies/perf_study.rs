@@ -1,0 +1,460 @@
+//! `perf_study` (issue 6, items 3 and 5): what a step costs, per particle, at one and two threads, how the cost
+//! grows with the particle count, and what each optional term of the model costs in the same scene.
+//!
+//! Scenes (each run from the same start for `warmup + steps` steps; the timings are the steps after the warm-up,
+//! the wall time of `Simulation::step` only, no recording):
+//! - `fluid_3d`: a block of water collapsing in a tank (viscosity 0.01 Pa·s): the fluid core alone;
+//! - `seepage_3d`: the paper's kind of scene, a porous block (φ = 0.6, μ_por = 5 Pa·s, α₀ = 500 N/m) standing in
+//!   a pool that it soaks up by capillarity, fluid and solid both present, Δt = 1 ms;
+//! - `sponge_2d`: an elastic sponge squeezed by a moving plate in water (elasticity in the coupled system).
+//!
+//! The skipping rows (`<scene>-no_<term>`) run the same scene without one optional term: capillary adhesion,
+//! drag, viscosity, elasticity (the sponge fixed), and the skeleton pressure's cost is shown by the sponge with
+//! incompressible pores (`sponge_2d-incompressible`), which must solve it every step. The scaling rows
+//! (`seepage_3d-n<k>`) repeat `seepage_3d` at the radii of `scaling_radii`.
+//!
+//! Writes `perf.csv`
+//! (`scene,dim,fluid_particles,solid_particles,threads,ms_per_step,ns_per_particle_step,pressure_iterations,cg_iterations`;
+//! iterations are means per step) and prints the cost growth exponent between the smallest and the largest
+//! scaling run. Checks (never on timings, which depend on the machine): a scene runs only the solves it needs —
+//! no velocity solve for inviscid water without porous bodies, no porous work without porous bodies, no
+//! elasticity work for a fixed sponge, no skeleton pressure iteration while compressible pores are short of
+//! closing and some with incompressible ones — and every run stays stable.
+
+use polars::prelude::Column;
+use porous_sph::math::Real;
+use porous_sph::scene::Scene;
+use porous_sph::solver::{Simulation, StepStats};
+use porous_sph::study::{require_positive, Study, StudyConfig};
+use serde::{Deserialize, Serialize};
+
+const STUDY: &str = "perf_study";
+
+#[derive(Serialize, Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct Config {
+    /// Particle radius of the 3D scenes in metres.
+    particle_radius: Real,
+    /// Particle radius of the 2D sponge in metres.
+    sponge_radius: Real,
+    /// Steps run before timing.
+    warmup: usize,
+    /// Steps timed.
+    steps: usize,
+    /// Radii of the scaling runs of `seepage_3d` (2 threads).
+    scaling_radii: Vec<Real>,
+    /// Thread counts of the base scenes.
+    threads: Vec<usize>,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            particle_radius: 0.004,
+            sponge_radius: 0.0025,
+            warmup: 10,
+            steps: 40,
+            scaling_radii: vec![0.0075, 0.005, 0.0035, 0.0025],
+            threads: vec![1, 2],
+        }
+    }
+}
+
+impl StudyConfig for Config {
+    fn quick() -> Self {
+        Self {
+            particle_radius: 0.006,
+            sponge_radius: 0.005,
+            warmup: 5,
+            steps: 20,
+            scaling_radii: vec![0.01, 0.0075, 0.005],
+            threads: vec![1, 2],
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        require_positive(&[
+            ("particle_radius", self.particle_radius),
+            ("sponge_radius", self.sponge_radius),
+        ])?;
+        if self.particle_radius > 0.02 || self.sponge_radius > 0.01 {
+            return Err(format!(
+                "config fields `particle_radius` (got {}) and `sponge_radius` (got {}) must be at most 0.02 and \
+                 0.01 m (the scenes are 0.4 m and 0.1 m across)",
+                self.particle_radius, self.sponge_radius
+            ));
+        }
+        if self.steps == 0 {
+            return Err("config field `steps` must be at least 1".into());
+        }
+        if self.threads.is_empty() || self.threads.iter().any(|&t| t == 0 || t > 256) {
+            return Err("config field `threads` needs thread counts in [1, 256]".into());
+        }
+        if self.scaling_radii.len() < 2
+            || self
+                .scaling_radii
+                .iter()
+                .any(|&r| !(r.is_finite() && r > 0.0 && r <= 0.02))
+        {
+            return Err(
+                "config field `scaling_radii` needs at least two radii in (0, 0.02] m".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Water `[0, 0.2] × [0, 0.2] × [0, 0.2]` collapsing in a tank `0.4 × 0.2 × 0.4`, viscosity `viscosity`.
+fn fluid_scene(r: Real, viscosity: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 3, "particle_radius": {r}, "end_time": 10.0,
+        "time_step": {{"fixed": 0.001}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": {viscosity}}},
+        "fluid_blocks": [{{"min": [0.0, 0.0, 0.0], "max": [0.2, 0.2, 0.2]}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.2, 0.4], "open_top": true}}}}]
+    }}"#
+    ))
+    .expect("the study's fluid scene is valid")
+}
+
+/// A pool `0.4 × 0.4 × 0.1` with a dry porous block `[0.1, 0.3]² × [0, 0.2]` standing in it (φ = 0.6,
+/// ρ_s = 2000, μ_por `drag`, α₀ `adhesion`, β_cap 0.5), fluid viscosity `viscosity`.
+fn seepage_scene(r: Real, drag: Real, adhesion: Real, viscosity: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 3, "particle_radius": {r}, "end_time": 10.0,
+        "time_step": {{"fixed": 0.001}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": {viscosity}}},
+        "fluid_blocks": [{{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.4, 0.1]}}],
+        "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.1, 0.0], "max": [0.3, 0.3, 0.2]}}}},
+            "porosity": 0.6, "solid_density": 2000.0, "drag": {drag}, "adhesion": {adhesion},
+            "adhesion_falloff": 0.5}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.4, 0.4], "open_top": true}}}}]
+    }}"#
+    ))
+    .expect("the study's seepage scene is valid")
+}
+
+/// The wet sponge of `sponge_study` squeezed 30 % in 2 s from t = 0 (elastic, `compressible` pores), or held
+/// fixed under a plate at rest.
+fn sponge_scene(r: Real, elastic: bool, compressible: bool) -> Scene {
+    let (kind, dy) = if elastic {
+        (
+            format!(
+                r#""elastic", "youngs_modulus": 2e4, "poisson_ratio": 0.2, "compressible_pores": {compressible}"#
+            ),
+            -0.03,
+        )
+    } else {
+        (r#""fixed""#.to_string(), 0.0)
+    };
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 2, "particle_radius": {r}, "end_time": 10.0,
+        "time_step": {{"fixed": 0.001}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": 0.01}},
+        "fluid_blocks": [{{"min": [0.0, 0.0], "max": [0.5, 0.1]}}],
+        "porous_bodies": [{{"shape": {{"box": {{"min": [0.2, 0.0], "max": [0.3, 0.1]}}}},
+            "porosity": 0.7, "solid_density": 1500.0, "kind": {kind}, "drag": 5.0, "saturated": true}}],
+        "boundaries": [
+            {{"tank": {{"min": [0.0, 0.0], "max": [0.5, 0.4], "open_top": true}}}},
+            {{"moving_box": {{"min": [0.15, 0.1], "max": [0.35, 0.13], "path": [
+                {{"time": 0.0, "offset": [0.0, 0.0]}}, {{"time": 2.0, "offset": [0.0, {dy}]}}]}}}}
+        ]
+    }}"#
+    ))
+    .expect("the study's sponge scene is valid")
+}
+
+/// Means over the timed steps of one run.
+#[derive(Clone, Debug, Default)]
+struct Timing {
+    scene: String,
+    dim: usize,
+    fluid: usize,
+    solid: usize,
+    threads: usize,
+    ms_per_step: Real,
+    pressure_iterations: Real,
+    cg_iterations: Real,
+    /// Whether any timed step ran a velocity solve, porous work, elastic work and skeleton pressure iterations.
+    velocity_solve: bool,
+    porous_ms: Real,
+    elastic_ms: Real,
+    skeleton_iterations: usize,
+}
+
+impl Timing {
+    fn ns_per_particle_step(&self) -> Real {
+        self.ms_per_step * 1e6 / (self.fluid + self.solid).max(1) as Real
+    }
+}
+
+/// Runs `scene` on `threads` threads: `warmup` steps, then `steps` timed ones. `Err` with the reason if it goes
+/// unstable.
+fn measure<const D: usize>(
+    name: &str,
+    scene: &Scene,
+    threads: usize,
+    c: &Config,
+) -> Result<Timing, String> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| format!("thread pool: {e}"))?;
+    pool.install(|| {
+        let mut sim = Simulation::<D>::from_scene(scene).map_err(|e| e.to_string())?;
+        for _ in 0..c.warmup {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        let mut t = Timing {
+            scene: name.to_string(),
+            dim: D,
+            threads,
+            ..Timing::default()
+        };
+        let (mut fluid, mut solid) = (0, 0);
+        for _ in 0..c.steps {
+            let s: StepStats = sim.step().map_err(|e| e.to_string())?;
+            t.ms_per_step += s.timing.total_ms;
+            t.pressure_iterations += s.pressure.iterations as Real;
+            if let Some(cg) = &s.velocity {
+                t.cg_iterations += cg.iterations as Real;
+                t.velocity_solve = true;
+            }
+            t.porous_ms += s.timing.porous_ms;
+            t.elastic_ms += s.timing.elastic_ms;
+            t.skeleton_iterations += s.skeleton.as_ref().map_or(0, |k| k.iterations);
+            fluid += s.fluid_particles;
+            solid += sim.solid().len();
+        }
+        let n = c.steps as Real;
+        t.ms_per_step /= n;
+        t.pressure_iterations /= n;
+        t.cg_iterations /= n;
+        t.fluid = fluid / c.steps;
+        t.solid = solid / c.steps;
+        Ok(t)
+    })
+}
+
+/// Runs one case and records instability as a failed check.
+fn run<const D: usize>(
+    study: &mut Study,
+    rows: &mut Vec<Timing>,
+    name: &str,
+    scene: &Scene,
+    threads: usize,
+    c: &Config,
+) -> Option<Timing> {
+    match measure::<D>(name, scene, threads, c) {
+        Ok(t) => {
+            println!(
+                "{STUDY}: {name:<28} {threads} thread(s): {:>6} fluid + {:>6} solid, {:8.2} ms/step, {:7.0} ns per \
+                 particle-step, {:.2} pressure and {:.2} CG iterations",
+                t.fluid,
+                t.solid,
+                t.ms_per_step,
+                t.ns_per_particle_step(),
+                t.pressure_iterations,
+                t.cg_iterations
+            );
+            rows.push(t.clone());
+            Some(t)
+        }
+        Err(message) => {
+            study.record_unstable(name, &message);
+            None
+        }
+    }
+}
+
+fn main() {
+    let (mut study, c) = Study::start::<Config>(STUDY);
+    let mut rows = Vec::new();
+    let r = c.particle_radius;
+    let two = *c.threads.iter().max().expect("validated: not empty");
+
+    // Base scenes at every thread count.
+    for &threads in &c.threads {
+        run::<3>(
+            &mut study,
+            &mut rows,
+            "fluid_3d",
+            &fluid_scene(r, 0.01),
+            threads,
+            &c,
+        );
+        run::<3>(
+            &mut study,
+            &mut rows,
+            "seepage_3d",
+            &seepage_scene(r, 5.0, 500.0, 0.01),
+            threads,
+            &c,
+        );
+        run::<2>(
+            &mut study,
+            &mut rows,
+            "sponge_2d",
+            &sponge_scene(c.sponge_radius, true, true),
+            threads,
+            &c,
+        );
+    }
+
+    // Skipping: the same scenes without one optional term each.
+    let inviscid = run::<3>(
+        &mut study,
+        &mut rows,
+        "fluid_3d-no_viscosity",
+        &fluid_scene(r, 0.0),
+        two,
+        &c,
+    );
+    for (name, scene) in [
+        ("seepage_3d-no_capillary", seepage_scene(r, 5.0, 0.0, 0.01)),
+        ("seepage_3d-no_drag", seepage_scene(r, 0.0, 500.0, 0.01)),
+        ("seepage_3d-no_viscosity", seepage_scene(r, 5.0, 500.0, 0.0)),
+    ] {
+        run::<3>(&mut study, &mut rows, name, &scene, two, &c);
+    }
+    let fixed = run::<2>(
+        &mut study,
+        &mut rows,
+        "sponge_2d-no_elasticity",
+        &sponge_scene(c.sponge_radius, false, true),
+        two,
+        &c,
+    );
+    let incompressible = run::<2>(
+        &mut study,
+        &mut rows,
+        "sponge_2d-incompressible",
+        &sponge_scene(c.sponge_radius, true, false),
+        two,
+        &c,
+    );
+
+    // Cost growth with the particle count.
+    let mut scaling = Vec::new();
+    for (k, &radius) in c.scaling_radii.iter().enumerate() {
+        let name = format!("seepage_3d-n{k}");
+        if let Some(t) = run::<3>(
+            &mut study,
+            &mut rows,
+            &name,
+            &seepage_scene(radius, 5.0, 500.0, 0.01),
+            two,
+            &c,
+        ) {
+            scaling.push(t);
+        }
+    }
+    if let (Some(a), Some(b)) = (scaling.first(), scaling.last()) {
+        let (na, nb) = ((a.fluid + a.solid) as Real, (b.fluid + b.solid) as Real);
+        println!(
+            "{STUDY}: seepage_3d from {na} to {nb} particles: cost per step grows as N^{:.2} ({:.0} -> {:.0} ns per \
+             particle-step, {two} threads)",
+            (b.ms_per_step / a.ms_per_step).ln() / (nb / na).ln(),
+            a.ns_per_particle_step(),
+            b.ns_per_particle_step()
+        );
+    }
+
+    let base = |name: &str| rows.iter().find(|t| t.scene == name && t.threads == two);
+    if let Some(t) = &inviscid {
+        study.check(
+            "fluid_3d-no_viscosity",
+            "velocity solve skipped: inviscid water without porous bodies (steps with a solve)",
+            t.velocity_solve as u8 as Real,
+            0.0,
+            0.0,
+            "1",
+            !t.velocity_solve,
+        );
+    }
+    if let Some(t) = base("fluid_3d") {
+        study.check(
+            "fluid_3d",
+            "porous work skipped without porous bodies (porous ms per step)",
+            t.porous_ms,
+            0.0,
+            0.0,
+            "ms",
+            t.porous_ms == 0.0 && t.solid == 0,
+        );
+    }
+    if let Some(t) = &fixed {
+        study.check(
+            "sponge_2d-no_elasticity",
+            "elasticity skipped for a fixed sponge (elastic ms, skeleton iterations)",
+            t.elastic_ms + t.skeleton_iterations as Real,
+            0.0,
+            0.0,
+            "1",
+            t.elastic_ms == 0.0 && t.skeleton_iterations == 0,
+        );
+    }
+    if let Some(t) = base("sponge_2d") {
+        study.check(
+            "sponge_2d",
+            "skeleton pressure skipped while compressible pores are far from closing (iterations)",
+            t.skeleton_iterations as Real,
+            0.0,
+            0.0,
+            "1",
+            t.skeleton_iterations == 0,
+        );
+    }
+    if let Some(t) = &incompressible {
+        study.check(
+            "sponge_2d-incompressible",
+            "skeleton pressure solved every step with incompressible pores (iterations per step, at least 1)",
+            t.skeleton_iterations as Real / c.steps as Real,
+            1.0,
+            0.0,
+            "1",
+            t.skeleton_iterations >= c.steps,
+        );
+    }
+
+    let col = |f: &dyn Fn(&Timing) -> Real| rows.iter().map(f).collect::<Vec<Real>>();
+    study.write_table(
+        "perf.csv",
+        vec![
+            Column::new(
+                "scene".into(),
+                rows.iter().map(|t| t.scene.clone()).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "dim".into(),
+                rows.iter().map(|t| t.dim as u32).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "fluid_particles".into(),
+                rows.iter().map(|t| t.fluid as u64).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "solid_particles".into(),
+                rows.iter().map(|t| t.solid as u64).collect::<Vec<_>>(),
+            ),
+            Column::new(
+                "threads".into(),
+                rows.iter().map(|t| t.threads as u32).collect::<Vec<_>>(),
+            ),
+            Column::new("ms_per_step".into(), col(&|t| t.ms_per_step)),
+            Column::new(
+                "ns_per_particle_step".into(),
+                col(&|t| t.ns_per_particle_step()),
+            ),
+            Column::new(
+                "pressure_iterations".into(),
+                col(&|t| t.pressure_iterations),
+            ),
+            Column::new("cg_iterations".into(), col(&|t| t.cg_iterations)),
+        ],
+    );
+    study.finish();
+}

@@ -6,6 +6,8 @@
 //! - `fluid_3d`: a block of water collapsing in a tank (viscosity 0.01 Pa·s): the fluid core alone;
 //! - `seepage_3d`: the paper's kind of scene, a porous block (φ = 0.6, μ_por = 5 Pa·s, α₀ = 500 N/m) standing in
 //!   a pool that it soaks up by capillarity, fluid and solid both present, Δt = 1 ms;
+//! - `seepage_3d-water_only`: its twin with the block's region full of water, about as many particles, all
+//!   fluid: the porous step against the fluid-only step at the same particle count;
 //! - `sponge_2d`: an elastic sponge squeezed by a moving plate in water (elasticity in the coupled system).
 //!
 //! The skipping rows (`<scene>-no_<term>`) run the same scene without one optional term: capillary adhesion,
@@ -134,6 +136,28 @@ fn seepage_scene(r: Real, drag: Real, adhesion: Real, viscosity: Real) -> Scene 
     }}"#
     ))
     .expect("the study's seepage scene is valid")
+}
+
+/// The water-only twin of [`seepage_scene`]: the same pool with the block's region `[0.1, 0.3]² × [0, 0.2]`
+/// filled with water instead of the porous solid, so that it has about as many particles (all fluid) and shows
+/// the porous step's cost against the fluid-only step at the same count.
+fn seepage_twin_scene(r: Real) -> Scene {
+    Scene::from_json(&format!(
+        r#"{{
+        "dim": 3, "particle_radius": {r}, "end_time": 10.0,
+        "time_step": {{"fixed": 0.001}},
+        "fluid": {{"rest_density": 1000.0, "viscosity": 0.01}},
+        "fluid_blocks": [
+            {{"min": [0.1, 0.1, 0.0], "max": [0.3, 0.3, 0.2]}},
+            {{"min": [0.0, 0.0, 0.0], "max": [0.1, 0.4, 0.1]}},
+            {{"min": [0.3, 0.0, 0.0], "max": [0.4, 0.4, 0.1]}},
+            {{"min": [0.1, 0.0, 0.0], "max": [0.3, 0.1, 0.1]}},
+            {{"min": [0.1, 0.3, 0.0], "max": [0.3, 0.4, 0.1]}}
+        ],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.4, 0.4], "open_top": true}}}}]
+    }}"#
+    ))
+    .expect("the study's water-only seepage twin is valid")
 }
 
 /// The wet sponge of `sponge_study` squeezed 30 % in 2 s from t = 0 (elastic, `compressible` pores), or held
@@ -294,6 +318,14 @@ fn main() {
             threads,
             &c,
         );
+        run::<3>(
+            &mut study,
+            &mut rows,
+            "seepage_3d-water_only",
+            &seepage_twin_scene(r),
+            threads,
+            &c,
+        );
         run::<2>(
             &mut study,
             &mut rows,
@@ -363,6 +395,25 @@ fn main() {
         );
     }
 
+    for &threads in &c.threads {
+        let find = |name: &str| {
+            rows.iter()
+                .find(|t| t.scene == name && t.threads == threads)
+        };
+        if let (Some(p), Some(w)) = (find("seepage_3d"), find("seepage_3d-water_only")) {
+            println!(
+                "{STUDY}: porous step against the fluid-only step, {threads} thread(s): {:.2} vs {:.2} ms per step \
+                 ({} vs {} particles), {:.0} vs {:.0} ns per particle-step (x{:.2})",
+                p.ms_per_step,
+                w.ms_per_step,
+                p.fluid + p.solid,
+                w.fluid + w.solid,
+                p.ns_per_particle_step(),
+                w.ns_per_particle_step(),
+                p.ns_per_particle_step() / w.ns_per_particle_step()
+            );
+        }
+    }
     let base = |name: &str| rows.iter().find(|t| t.scene == name && t.threads == two);
     if let Some(t) = &inviscid {
         study.check(

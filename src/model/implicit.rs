@@ -75,11 +75,11 @@ fn apply<const D: usize>(
 }
 
 /// The relative residual of each phase, `‖r_P‖ / ‖b_P‖` (a phase without right-hand side is measured against the
-/// whole `‖b‖`), and their maximum: the solve stops when every phase is below the tolerance.
+/// whole `‖b‖`), and their maximum: the solve stops when every phase is below the tolerance. `phases` pairs each
+/// phase's rows with its `‖b_P‖` (computed once per solve); empty means one phase of all unknowns.
 fn phase_residual<const D: usize>(
     r: &[Vector<D>],
-    rhs: &[Vector<D>],
-    phases: &[Range<usize>],
+    phases: &[(Range<usize>, Real)],
     b_norm: Real,
 ) -> Real {
     if phases.is_empty() {
@@ -87,11 +87,9 @@ fn phase_residual<const D: usize>(
     }
     phases
         .iter()
-        .filter(|p| !p.is_empty())
-        .map(|p| {
-            let (rp, bp) = (&r[p.clone()], &rhs[p.clone()]);
-            let b = dot(bp, bp).sqrt();
-            dot(rp, rp).sqrt() / if b > 0.0 { b } else { b_norm }
+        .map(|(p, b)| {
+            let rp = &r[p.clone()];
+            dot(rp, rp).sqrt() / if *b > 0.0 { *b } else { b_norm }
         })
         .fold(0.0, Real::max)
 }
@@ -154,6 +152,14 @@ pub fn solve<const D: usize>(
         });
 
     let b_norm = dot(&work.rhs, &work.rhs).sqrt();
+    let phases: Vec<(Range<usize>, Real)> = phases
+        .iter()
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let bp = &work.rhs[p.clone()];
+            (p.clone(), dot(bp, bp).sqrt())
+        })
+        .collect();
     let mut stats = CgStats::default();
     if b_norm == 0.0 || !b_norm.is_finite() {
         v.par_iter_mut()
@@ -176,7 +182,7 @@ pub fn solve<const D: usize>(
         .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
         .for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
-    let mut residual = phase_residual(r, rhs, phases, b_norm);
+    let mut residual = phase_residual(r, &phases, b_norm);
     stats.history.push(residual);
     if residual <= tolerance {
         stats.residual = residual;
@@ -205,7 +211,7 @@ pub fn solve<const D: usize>(
             .enumerate()
             .for_each(|(i, ri)| *ri -= ap[i] * alpha);
         stats.iterations += 1;
-        residual = phase_residual(r, rhs, phases, b_norm);
+        residual = phase_residual(r, &phases, b_norm);
         stats.history.push(residual);
         if residual <= tolerance {
             stats.converged = true;

@@ -13,6 +13,9 @@
 //! shrink). It is solved with relaxed Jacobi like the fluid's (IISPH diagonal, warm start from the last step's
 //! pressures), over the free particles of each elastic body with their neighbours in the same body; pinned
 //! particles take part in the density but do not move. The pair force is antisymmetric, so momentum is conserved.
+//! The density is summed here over the same pairs as the forces, not taken from `solid.density` (Eq. 3 over all
+//! solid neighbours): where two bodies touch, the other body's particles would raise the density without any
+//! pair force able to relieve it.
 //!
 //! **When it runs (our reading of the step, Sec. 3.5):** after the coupled velocity solve and before the fluid's
 //! pressure solve, which then sees the corrected solid velocities; the skeleton is far stiffer than the pore

@@ -10,7 +10,10 @@
 //! point within 1.5 spacings of the floor; the first such time is its landing time); for floaters the submerged
 //! fraction averaged over the last `settle_window` seconds, from the centre height, the sphere's sampled radius
 //! (`(3 V / 4π)^{1/3}` of its particles' volume) and the water surface measured away from the spheres (top fluid
-//! particle per column of width 2·2r more than two radii from every sphere, plus r, averaged over the columns).
+//! particle per column of width 2·2r whose centre is more than a radius plus the kernel support `H` from every
+//! sphere's axis, plus r, averaged over the columns). The surface is checked against the level that volume
+//! conservation gives (`A L = V_fluid + Σ (1 − φ) V_below(L)` over the tank's floor area `A`), within a particle
+//! spacing: the measured waterline is where the fluid's volume says it must be.
 //!
 //! Checks: floats iff `solid_density < ρ_f⁰`; a floater's submerged fraction within 0.04 of `solid_density/ρ_f⁰`
 //! (capillarity is off); every sinker lands, in the order of its net weight. Writes `spheres.csv`
@@ -83,31 +86,31 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             dim: 3,
-            particle_radius: 0.01,
+            particle_radius: 0.0075,
             spheres: vec![
                 SphereSpec {
                     solid_density: 888.9,
                     porosity: 0.55,
-                    radius: 0.08,
+                    radius: 0.12,
                 },
                 SphereSpec {
                     solid_density: 1142.9,
                     porosity: 0.65,
-                    radius: 0.08,
+                    radius: 0.12,
                 },
                 SphereSpec {
                     solid_density: 1553.6,
                     porosity: 0.55,
-                    radius: 0.08,
+                    radius: 0.12,
                 },
             ],
-            tank_length: 1.0,
-            tank_width: 0.3,
-            water_depth: 0.4,
+            tank_length: 1.4,
+            tank_width: 0.4,
+            water_depth: 0.45,
             release_gap: 0.02,
             porous_viscosity: 0.5,
             viscosity: 0.01,
-            end_time: 10.0,
+            end_time: 12.0,
             settle_window: 2.0,
             pressure_tolerance: 5e-4,
             max_dt: 0.002,
@@ -116,9 +119,13 @@ impl Default for Config {
 }
 
 impl StudyConfig for Config {
+    /// Discs in 2D at r = 5 mm (24 spacings across a disc). The floater's submerged fraction converges at first
+    /// order in `r / radius` (2D, radius 8 cm: 0.859 at r = 1 cm, 0.877 at 5 mm, against 0.889), so a 3D quick
+    /// case small enough for CI (r = 15 mm, 5 spacings across a sphere) cannot show Archimedes to 0.04.
     fn quick() -> Self {
         Self {
-            particle_radius: 0.015,
+            dim: 2,
+            particle_radius: 0.005,
             ..Self::default()
         }
     }
@@ -265,19 +272,29 @@ struct SphereProbe {
     samples: usize,
     last_center: Vec<Vec<Real>>,
     last_surface: Real,
-    /// Rows of `trajectories.csv`: time, sphere, centre height, vertical velocity, submerged fraction, saturation.
-    trajectory: Vec<[Real; 6]>,
+    /// Sum over the settle window of the measured surface and of the volume-conservation level.
+    surface_sum: Real,
+    level_sum: Real,
+    /// Fluid volume at rest density `Σ m / ρ⁰`, and the tank's floor area (length in 2D).
+    fluid_volume: Real,
+    floor_area: Real,
+    /// Skeleton fraction `1 − φ` of each sphere.
+    skeleton: Vec<Real>,
+    /// Rows of `trajectories.csv`: time, sphere, centre height, vertical velocity, submerged fraction, saturation,
+    /// measured surface, volume-conservation level.
+    trajectory: Vec<[Real; 8]>,
     next_row: Real,
 }
 
 impl SphereProbe {
     fn surface<const D: usize>(&self, sim: &Simulation<D>, centers: &[Vec<Real>]) -> Real {
         let w = 2.0 * self.spacing;
+        let support = 2.0 * self.spacing;
         let mut tops: std::collections::BTreeMap<(i64, i64), Real> = Default::default();
         for x in &sim.fluid().position {
             let far = centers.iter().zip(&self.radius).all(|(c, &r)| {
                 let h2: Real = (0..D - 1).map(|d| (x[d] - c[d]).powi(2)).sum();
-                h2 > (2.0 * r).powi(2)
+                h2 > (r + support).powi(2)
             });
             if !far {
                 continue;
@@ -293,6 +310,37 @@ impl SphereProbe {
             return Real::NAN;
         }
         tops.values().sum::<Real>() / tops.len() as Real + 0.5 * self.spacing
+    }
+
+    /// The level `L` at which the tank holds the fluid's rest volume plus the spheres' skeleton volume below `L`
+    /// (bisection; the pores below `L` are counted as fluid, the fluid volume includes the pore water).
+    fn volume_level(&self, heights: &[Real], dim: usize) -> Real {
+        let held = |l: Real| {
+            let solid: Real = heights
+                .iter()
+                .zip(&self.radius)
+                .zip(&self.skeleton)
+                .map(|((&z, &r), &s)| {
+                    let v = if dim == 3 {
+                        4.0 / 3.0 * PI * r.powi(3)
+                    } else {
+                        PI * r * r
+                    };
+                    s * v * submerged_fraction(dim, r, l - (z - r))
+                })
+                .sum();
+            self.floor_area * l - solid - self.fluid_volume
+        };
+        let (mut lo, mut hi) = (0.0, 2.0 * self.fluid_volume / self.floor_area + 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if held(mid) < 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
     }
 }
 
@@ -310,6 +358,8 @@ impl<const D: usize> Observer<D> for SphereProbe {
                 }
             })
             .collect();
+        self.skeleton = sim.bodies().iter().map(|b| 1.0 - b.porosity).collect();
+        self.fluid_volume = sim.fluid().mass.iter().sum::<Real>() / RHO_F;
         Ok(())
     }
 
@@ -323,6 +373,8 @@ impl<const D: usize> Observer<D> for SphereProbe {
         let settling = stats.time >= self.settle_from;
         if settling || stats.time >= self.next_row {
             let surface = self.surface(sim, &centers);
+            let heights: Vec<Real> = centers.iter().map(|c| c[D - 1]).collect();
+            let level = self.volume_level(&heights, D);
             for (k, c) in centers.iter().enumerate() {
                 let depth = surface - (c[D - 1] - self.radius[k]);
                 let fraction = submerged_fraction(D, self.radius[k], depth);
@@ -338,12 +390,16 @@ impl<const D: usize> Observer<D> for SphereProbe {
                         b.velocity[D - 1],
                         fraction,
                         b.saturation_mean,
+                        surface,
+                        level,
                     ]);
                 }
             }
             if settling {
                 self.samples += 1;
                 self.last_surface = surface;
+                self.surface_sum += surface;
+                self.level_sum += level;
             }
             if stats.time >= self.next_row {
                 self.next_row += TRAJECTORY_INTERVAL;
@@ -367,6 +423,15 @@ fn run<const D: usize>(study: &mut Study, c: &Config) {
         samples: 0,
         last_center: Vec::new(),
         last_surface: Real::NAN,
+        surface_sum: 0.0,
+        level_sum: 0.0,
+        fluid_volume: 0.0,
+        floor_area: if D == 3 {
+            c.tank_length * c.tank_width
+        } else {
+            c.tank_length
+        },
+        skeleton: Vec::new(),
         trajectory: Vec::new(),
         next_row: 0.0,
     };
@@ -417,6 +482,15 @@ fn run<const D: usize>(study: &mut Study, c: &Config) {
         floats_measured.push(floats);
         fractions.push(fraction);
     }
+    let samples = probe.samples.max(1) as Real;
+    study.check_close(
+        "surface",
+        "far-field surface vs volume-conservation level (m)",
+        probe.surface_sum / samples,
+        probe.level_sum / samples,
+        spacing,
+        "m",
+    );
     // Among sinkers, the larger net weight (1 − φ)(ρ_s − ρ_f) lands first.
     let sinkers: Vec<usize> = (0..n)
         .filter(|&k| c.spheres[k].solid_density >= RHO_F)
@@ -472,7 +546,7 @@ fn run<const D: usize>(study: &mut Study, c: &Config) {
     );
 }
 
-fn write_trajectories(study: &Study, rows: &[[Real; 6]]) {
+fn write_trajectories(study: &Study, rows: &[[Real; 8]]) {
     let names = [
         "time",
         "sphere",
@@ -480,6 +554,8 @@ fn write_trajectories(study: &Study, rows: &[[Real; 6]]) {
         "vertical_velocity",
         "submerged_fraction",
         "saturation_mean",
+        "surface",
+        "volume_level",
     ];
     study.write_table(
         "trajectories.csv",

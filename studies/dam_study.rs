@@ -19,15 +19,16 @@
 //! [`Casagrande`] (Kozeny's parabola with Casagrande's entrance correction and exit point).
 //!
 //! Checks: the run reached a steady state; RMS vertical distance over the core (`x_B + 0.25 m` to
-//! `x_exit − 0.3 m`) ≤ 5 % of `dam_height`, maximum ≤ 10 %; the seepage exits on the downstream face (the first bin
-//! downstream of the crest saturated to the surface lies on the face, and the drain received water) at a height
+//! `x_exit − 0.3 m`) ≤ 5 % of `dam_height`, maximum ≤ 10 %; the seepage exits on the downstream face (the top of the
+//! seepage face, the highest of the contiguous bins from the toe saturated up to the surface, lies below the
+//! crest, and the drain received water) at a height
 //! within `0.05 dam_height` of Casagrande's; a second run with `second_porous_viscosity` gives the same line
 //! (RMS difference over the core ≤ 2 % of `dam_height`).
 //!
 //! Writes `phreatic_line.csv` (`x,measured_y,casagrande_y`, x from the upstream toe and y from the floor in metres,
 //! for the main run; `casagrande_y` follows the upstream face below B and the downstream face below the exit),
 //! `windows.csv` (`porous_viscosity,time,discharge,drained_rate,inflow_rate,casagrande_discharge,exit_height,
-//! line_change`, rates in m²/s per unit width; `casagrande_discharge` is `k y₀` with the model's hydraulic
+//! film_top,line_change`, rates in m²/s per unit width; `casagrande_discharge` is `k y₀` with the model's hydraulic
 //! conductivity `k = φ u_∞`, for reference, not checked) and the report. The recording shows
 //! the dam coloured by saturation, the fluid by Eq. 4 density, and the lines `overlay/casagrande_line` (grey) and
 //! `overlay/phreatic_line` (blue, every window).
@@ -307,8 +308,10 @@ struct Window {
     drained_rate: Real,
     inflow_rate: Real,
     line: Vec<Real>,
-    /// Mean exit height over the window's samples (NaN if no water left the downstream face).
+    /// Mean height of the seepage face's top over the window's samples (NaN if the toe stayed dry).
     exit_height: Real,
+    /// Mean top of the water film on the downstream face (NaN if no water left the face), a diagnostic.
+    film_top: Real,
     /// RMS change of the line over the core against the previous window, relative to the dam height.
     line_change: Real,
 }
@@ -353,6 +356,42 @@ impl Geometry {
             .collect()
     }
 
+    /// Top of the seepage face on a line sampled in the bins (see [`DamProbe::seepage_face_top`]): from the toe
+    /// upstream, the highest bin of the contiguous run that is saturated to its top row (`wet_top`).
+    fn seepage_face_top(&self, line: &[Real], wet_top: &[Option<bool>]) -> Option<Real> {
+        let mut exit = None;
+        for b in (0..self.bins).rev() {
+            if self.bin_x(b) <= self.dam.crest_end {
+                break;
+            }
+            match wet_top[b] {
+                None if exit.is_none() => continue,
+                Some(true) => exit = Some(line[b]),
+                _ => break,
+            }
+        }
+        exit
+    }
+
+    /// Casagrande's exit read through the same measurement as the measured line: a bin's top row is saturated
+    /// where Casagrande's saturated region reaches the row's centre, and such a bin's line is its top row + r. The
+    /// line meets the face at a grazing angle (within one spacing of it over about 0.15 m of the face at the
+    /// default geometry), so the exact intersection [`Casagrande::exit`] is not what a line resolved to a spacing
+    /// can show; this is.
+    fn sampled_exit(&self, top_row: &[Option<Real>]) -> Option<Real> {
+        let r = 0.5 * self.spacing;
+        let line: Vec<Real> = top_row
+            .iter()
+            .map(|t| t.map_or(Real::NAN, |y| y + r))
+            .collect();
+        let wet: Vec<Option<bool>> = top_row
+            .iter()
+            .enumerate()
+            .map(|(b, t)| t.map(|y| self.expected_height(self.bin_x(b)) >= y))
+            .collect();
+        self.seepage_face_top(&line, &wet)
+    }
+
     /// The expected saturated region's top: the upstream face below B, Casagrande's line from B to the exit, the
     /// downstream face below the exit.
     fn expected_height(&self, x: Real) -> Real {
@@ -384,6 +423,10 @@ struct DamProbe<'a> {
     line_count: Vec<u32>,
     exit_sum: Real,
     exit_count: u32,
+    /// Centre height of each bin's top solid row (`None`: no solid in the bin).
+    top_row: Vec<Option<Real>>,
+    film_sum: Real,
+    film_count: u32,
     discharge_sum: Real,
     discharge_count: u32,
     windows: Vec<Window>,
@@ -412,6 +455,9 @@ impl<'a> DamProbe<'a> {
             line_count: vec![0; bins],
             exit_sum: 0.0,
             exit_count: 0,
+            top_row: vec![None; bins],
+            film_sum: 0.0,
+            film_count: 0,
             discharge_sum: 0.0,
             discharge_count: 0,
             windows: Vec::new(),
@@ -420,8 +466,12 @@ impl<'a> DamProbe<'a> {
         }
     }
 
-    /// The phreatic line now: per bin the measured height (NaN where the bin is dry).
-    fn sample_line<const D: usize>(&self, sim: &Simulation<D>) -> Vec<Real> {
+    /// The phreatic line now: per bin the measured height (NaN where the bin is dry), and whether the bin is
+    /// saturated up to its top row (the dam's surface there is wet; `None` for a bin holding no solid).
+    fn sample_line<const D: usize>(
+        &mut self,
+        sim: &Simulation<D>,
+    ) -> (Vec<Real>, Vec<Option<bool>>) {
         let s = sim.solid();
         let (nb, nr) = (self.geometry.bins, self.rows);
         let mut sum = vec![0.0; nb * nr];
@@ -437,6 +487,7 @@ impl<'a> DamProbe<'a> {
             }
         }
         let mut height = vec![Real::NAN; nb];
+        let mut wet_top = vec![None; nb];
         for b in 0..nb {
             let rows: Vec<(Real, Real)> = (0..nr)
                 .filter(|&j| count[b * nr + j] > 0)
@@ -450,6 +501,8 @@ impl<'a> DamProbe<'a> {
             let Some(top) = rows.len().checked_sub(1) else {
                 continue;
             };
+            wet_top[b] = Some(rows[top].1 >= 0.5);
+            self.top_row[b] = Some(rows[top].0);
             if let Some(k) = (0..rows.len()).rev().find(|&k| rows[k].1 >= 0.5) {
                 if k == top {
                     height[b] = rows[k].0 + r;
@@ -459,15 +512,24 @@ impl<'a> DamProbe<'a> {
                 }
             }
         }
-        height
+        (height, wet_top)
     }
 
-    /// Height of the exit point: the top of the water film leaving the downstream face (fluid particles between
+    /// Top of the seepage face: where the phreatic line meets the downstream face. From the toe upstream, the
+    /// contiguous bins saturated up to the surface form the seepage face; its highest bin's line height (its top
+    /// row + r, the line's own convention) is the exit point. This reads Casagrande's definition on the measured
+    /// line itself, so it does not depend on how much water trickles down the face (the film on the face thins as
+    /// the discharge falls, and a film-top measure falls with it). `None` if the toe's bin is not wet.
+    fn seepage_face_top(&self, line: &[Real], wet_top: &[Option<bool>]) -> Option<Real> {
+        self.geometry.seepage_face_top(line, wet_top)
+    }
+
+    /// Height of the top of the water film leaving the downstream face, a diagnostic next to the exit point (fluid particles between
     /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count), measured like
     /// the phreatic line: the water of a particle reaches `r` above its centre (a bin saturated to its top row
     /// reaches `y + r` in `phreatic_line`), so the film's top is that particle's centre plus `r`. `None` while no
     /// water leaves the face.
-    fn exit_height<const D: usize>(&self, sim: &Simulation<D>) -> Option<Real> {
+    fn film_top<const D: usize>(&self, sim: &Simulation<D>) -> Option<Real> {
         let dam = &self.geometry.dam;
         let r = 0.5 * self.geometry.spacing;
         let norm = (1.0 + dam.downstream_slope * dam.downstream_slope).sqrt();
@@ -508,11 +570,9 @@ impl<'a> DamProbe<'a> {
         let discharge = self.discharge_sum / self.discharge_count.max(1) as Real;
         let drained_rate = (drained - self.drained_at_start) / self.window / self.width;
         let inflow_rate = (inflow - self.inflow_at_start) / self.window / self.width;
-        let exit_height = if self.exit_count > 0 {
-            self.exit_sum / self.exit_count as Real
-        } else {
-            Real::NAN
-        };
+        let mean = |sum: Real, n: u32| if n > 0 { sum / n as Real } else { Real::NAN };
+        let exit_height = mean(self.exit_sum, self.exit_count);
+        let film_top = mean(self.film_sum, self.film_count);
         let line_change = self.windows.last().map_or(Real::INFINITY, |prev| {
             core_rms(&self.geometry.core_bins(), &line, &prev.line) / self.geometry.dam.height
         });
@@ -524,6 +584,7 @@ impl<'a> DamProbe<'a> {
             inflow_rate,
             line,
             exit_height,
+            film_top,
             line_change,
         });
         let steady_rate =
@@ -538,6 +599,8 @@ impl<'a> DamProbe<'a> {
         self.line_count.fill(0);
         self.exit_sum = 0.0;
         self.exit_count = 0;
+        self.film_sum = 0.0;
+        self.film_count = 0;
         self.discharge_sum = 0.0;
         self.discharge_count = 0;
         self.drained_at_start = drained;
@@ -568,16 +631,20 @@ impl<const D: usize> Observer<D> for DamProbe<'_> {
     fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()> {
         if stats.time + 1e-12 >= self.next_sample {
             self.next_sample += self.sample_interval;
-            let sample = self.sample_line(sim);
+            let (sample, wet_top) = self.sample_line(sim);
+            if let Some(y) = self.seepage_face_top(&sample, &wet_top) {
+                self.exit_sum += y;
+                self.exit_count += 1;
+            }
             for (b, &y) in sample.iter().enumerate() {
                 if y.is_finite() {
                     self.line_sum[b] += y;
                     self.line_count[b] += 1;
                 }
             }
-            if let Some(y) = self.exit_height(sim) {
-                self.exit_sum += y;
-                self.exit_count += 1;
+            if let Some(y) = self.film_top(sim) {
+                self.film_sum += y;
+                self.film_count += 1;
             }
             self.discharge_sum += self.discharge(sim);
             self.discharge_count += 1;
@@ -596,6 +663,8 @@ struct DamRun {
     windows: Vec<Window>,
     steady_at: Option<Real>,
     wall_s: Real,
+    /// Centre height of each bin's top solid row.
+    top_row: Vec<Option<Real>>,
 }
 
 fn run_dam<const D: usize>(
@@ -660,6 +729,7 @@ fn run_dam<const D: usize>(
         windows: probe.windows,
         steady_at: probe.steady_at,
         wall_s,
+        top_row: probe.top_row,
     })
 }
 
@@ -677,6 +747,7 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
         .and_then(|mu| run_dam::<D>(study, c, mu));
     for run in [Some(main), second].into_iter().flatten() {
         let case = format!("mu_{}", run.porous_viscosity);
+        let sampled_exit = geometry.sampled_exit(&run.top_row).unwrap_or(Real::NAN);
         println!(
             "dam_study: case {case}: steady at {:?} s simulated, {:.1} s wall",
             run.steady_at, run.wall_s
@@ -733,11 +804,16 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
             "m",
             on_face,
         );
+        println!(
+            "dam_study: case {case}: exit (top of the seepage face) {exit_height:.3} m; Casagrande {y_exit:.3} m \
+             exactly, {sampled_exit:.3} m through the same bins; film on the face up to {:.3} m",
+            last.film_top
+        );
         study.check_close(
             &case,
-            "exit height / dam_height",
+            "exit height / dam_height (Casagrande through the same bins)",
             exit_height / h,
-            y_exit / h,
+            sampled_exit / h,
             0.05,
             "1",
         );
@@ -793,6 +869,7 @@ fn study_dam<const D: usize>(study: &mut Study, c: &Config) {
             column("inflow_rate", &|_, w| w.inflow_rate),
             column("casagrande_discharge", &|mu, _| darcy(mu)),
             column("exit_height", &|_, w| w.exit_height),
+            column("film_top", &|_, w| w.film_top),
             column("line_change", &|_, w| w.line_change),
         ],
     );

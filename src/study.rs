@@ -5,6 +5,12 @@
 //! the output directory. It runs its cases, records each comparison with [`Study::check`], and ends with
 //! [`Study::finish`], which writes `report.csv`, prints the checks and exits 0 if and only if every check passed.
 //!
+//! **Sweeps** (studies made of many independent runs, such as `tradeoff_study`) go through [`Study::sweep`]:
+//! `--list-cases` prints the cases, `--case K` runs case `K` alone and writes its rows to `cases/<name>.csv` in
+//! the output directory, and `--merge DIR...` joins the `cases/*.csv` of earlier runs into the study's report
+//! without simulating, so a sweep spreads over a cluster with any scheduler (a Slurm job array, GNU parallel).
+//! Without these flags a sweep runs every case and writes the same per-case files as it goes.
+//!
 //! Exit codes: 0 all checks passed, 1 a check failed, 2 bad arguments or configuration, 3 a simulation became
 //! unstable (its outputs are flushed and the failure is in the report).
 
@@ -15,7 +21,7 @@ use crate::scene::Scene;
 use crate::solver::Simulation;
 use anyhow::Context;
 use clap::Parser;
-use polars::prelude::{Column, DataFrame};
+use polars::prelude::{Column, CsvReadOptions, DataFrame, DataType, SerReader};
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -61,6 +67,26 @@ pub fn require_fraction(fields: &[(&str, Real)]) -> Result<(), String> {
     }
 }
 
+/// Checks a `parts` list: every entry one of `known`, none twice, at least one.
+pub fn require_parts(parts: &[String], known: &[&str]) -> Result<(), String> {
+    if parts.is_empty() {
+        return Err(format!(
+            "config field `parts` needs at least one of {known:?}"
+        ));
+    }
+    for (k, p) in parts.iter().enumerate() {
+        if !known.contains(&p.as_str()) {
+            return Err(format!(
+                "config field `parts[{k}]` is `{p}`; allowed: {known:?}"
+            ));
+        }
+        if parts[..k].contains(p) {
+            return Err(format!("config field `parts` names `{p}` twice"));
+        }
+    }
+    Ok(())
+}
+
 /// Command-line flags shared by every study.
 #[derive(Parser, Debug, Clone)]
 pub struct StudyArgs {
@@ -82,6 +108,16 @@ pub struct StudyArgs {
     /// Number of rayon threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Sweep studies: print the cases (index and name) and exit.
+    #[arg(long)]
+    pub list_cases: bool,
+    /// Sweep studies: run only case K (its index or name), writing its rows to `<out>/cases/<name>.csv`.
+    #[arg(long, value_name = "K", conflicts_with = "merge")]
+    pub case: Option<String>,
+    /// Sweep studies: join the `cases/*.csv` found in these output directories into the report, without
+    /// simulating.
+    #[arg(long, value_name = "DIR", num_args = 1..)]
+    pub merge: Vec<PathBuf>,
 }
 
 /// A study's configuration: full defaults via `Default`, CI defaults via [`StudyConfig::quick`].
@@ -126,6 +162,28 @@ pub struct Study {
     pub tables: TableWriter,
     checks: Vec<Check>,
     unstable: bool,
+    runs: Vec<RunRecord>,
+}
+
+/// One row of `runs.csv`: what a case's simulation cost (the study's own timing table).
+#[derive(Clone, Debug)]
+pub struct RunRecord {
+    /// The case.
+    pub case: String,
+    /// Particle counts per phase at the start.
+    pub fluid: usize,
+    /// Solid (porous body) particles.
+    pub solid: usize,
+    /// Boundary samples.
+    pub boundary: usize,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated seconds.
+    pub sim_time: Real,
+    /// Wall seconds of the run (the time loop with its observers and outputs, not the set-up).
+    pub wall_s: Real,
+    /// Whether it ran to its end (or was stopped by an observer) without becoming unstable.
+    pub stable: bool,
 }
 
 /// Merges `overrides` into `defaults`, rejecting keys the defaults do not have.
@@ -214,9 +272,81 @@ impl Study {
                 tables,
                 checks: Vec::new(),
                 unstable: false,
+                runs: Vec::new(),
             },
             config,
         ))
+    }
+
+    /// Runs a sweep over `cases` (names, unique) as the flags say (see the module docs): every case, one case
+    /// (`--case`: then the process ends here, exit 0, or 3 if the case became unstable), or none (`--merge`).
+    /// `run(study, k)` simulates case `k` and returns its rows; each case's rows are written to
+    /// `cases/<name>.csv`. Returns all rows, every non-text column as `f64`, in case order. Bad flags (an unknown
+    /// case, a merge that misses or repeats a case) end the process with exit code 2 and a message.
+    pub fn sweep(
+        &mut self,
+        cases: &[String],
+        mut run: impl FnMut(&mut Study, usize) -> DataFrame,
+    ) -> DataFrame {
+        if self.args.list_cases {
+            for (k, name) in cases.iter().enumerate() {
+                println!("{k}\t{name}");
+            }
+            std::process::exit(0);
+        }
+        match self.sweep_rows(cases, &mut run) {
+            Ok(df) => df,
+            Err(e) => {
+                eprintln!("{}: {e:#}", self.name);
+                std::process::exit(2);
+            }
+        }
+    }
+
+    fn sweep_rows(
+        &mut self,
+        cases: &[String],
+        run: &mut dyn FnMut(&mut Study, usize) -> DataFrame,
+    ) -> anyhow::Result<DataFrame> {
+        let dir = self.out_dir.join("cases");
+        if !self.args.merge.is_empty() {
+            return merge_cases(cases, &self.args.merge.clone());
+        }
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let selected: Vec<usize> = match self.args.case.clone() {
+            Some(k) => vec![cases
+                .iter()
+                .position(|c| *c == k)
+                .or_else(|| k.parse::<usize>().ok().filter(|&i| i < cases.len()))
+                .with_context(|| {
+                    format!(
+                        "--case {k}: no such case; give an index 0..{} or a name (see --list-cases)",
+                        cases.len()
+                    )
+                })?],
+            None => (0..cases.len()).collect(),
+        };
+        let mut frames = Vec::new();
+        for &k in &selected {
+            let mut df = run(self, k);
+            write_csv(&mut df, &dir.join(format!("{}.csv", cases[k])))?;
+            frames.push(df);
+        }
+        if self.args.case.is_some() {
+            println!(
+                "{}: case {} written to {}; join the cases with --merge",
+                self.name,
+                cases[selected[0]],
+                dir.display()
+            );
+            let code = if self.unstable { 3 } else { 0 };
+            if let Err(e) = self.tables.close().and(self.recorder.close()) {
+                eprintln!("{}: closing outputs failed: {e:#}", self.name);
+                std::process::exit(1);
+            }
+            std::process::exit(code);
+        }
+        concat_as_f64(frames)
     }
 
     /// Whether `--quick` was given.
@@ -359,12 +489,23 @@ impl Study {
             all.push(&mut self.recorder);
             run(&mut sim, scene.end_time, &mut all, stop)
         };
+        let wall_s = started.elapsed().as_secs_f64();
         println!(
-            "{}: case {case}: {} steps in {:.1} s wall",
+            "{}: case {case}: {} steps in {wall_s:.1} s wall",
             self.name,
             sim.step_count(),
-            started.elapsed().as_secs_f64()
         );
+        self.runs.push(RunRecord {
+            case: case.to_string(),
+            fluid: sim.fluid().len(),
+            solid: sim.solid().len(),
+            boundary: sim.boundary().len(),
+            steps: sim.step_count() as usize,
+            sim_time: sim.time(),
+            wall_s,
+            stable: result.is_ok(),
+        });
+        self.write_runs();
         match result {
             Ok(_) => Ok(sim),
             Err(RunError::Unstable(e)) => Err(e.to_string()),
@@ -380,6 +521,45 @@ impl Study {
         if let Err(e) = result {
             eprintln!("{}: cannot write {name}: {e:#}", self.name);
         }
+    }
+
+    /// Rewrites `runs.csv` (`case,fluid_particles,solid_particles,boundary_particles,steps,sim_time,wall_s,
+    /// stable`), one row per simulated case so far; a failure is reported, not fatal.
+    fn write_runs(&self) {
+        let r = &self.runs;
+        let col = |name: &str, f: &dyn Fn(&RunRecord) -> u64| {
+            Column::new(name.into(), r.iter().map(f).collect::<Vec<_>>())
+        };
+        self.write_table(
+            "runs.csv",
+            vec![
+                Column::new(
+                    "case".into(),
+                    r.iter().map(|x| x.case.clone()).collect::<Vec<_>>(),
+                ),
+                col("fluid_particles", &|x| x.fluid as u64),
+                col("solid_particles", &|x| x.solid as u64),
+                col("boundary_particles", &|x| x.boundary as u64),
+                col("steps", &|x| x.steps as u64),
+                Column::new(
+                    "sim_time".into(),
+                    r.iter().map(|x| x.sim_time).collect::<Vec<_>>(),
+                ),
+                Column::new(
+                    "wall_s".into(),
+                    r.iter().map(|x| x.wall_s).collect::<Vec<_>>(),
+                ),
+                Column::new(
+                    "stable".into(),
+                    r.iter().map(|x| x.stable).collect::<Vec<_>>(),
+                ),
+            ],
+        );
+    }
+
+    /// Simulated cases so far and what they cost.
+    pub fn runs(&self) -> &[RunRecord] {
+        &self.runs
     }
 
     /// Checks recorded so far.
@@ -480,6 +660,90 @@ impl Study {
     }
 }
 
+/// Reads the per-case CSVs of a sweep from `dirs` (each an output directory holding `cases/`, or a `cases/`
+/// folder itself) and returns them in case order; every case must appear exactly once.
+pub fn merge_cases(cases: &[String], dirs: &[PathBuf]) -> anyhow::Result<DataFrame> {
+    let mut found: Vec<Option<PathBuf>> = vec![None; cases.len()];
+    for dir in dirs {
+        let folder = if dir.join("cases").is_dir() {
+            dir.join("cases")
+        } else {
+            dir.clone()
+        };
+        let entries = std::fs::read_dir(&folder)
+            .with_context(|| format!("--merge: cannot read {}", folder.display()))?;
+        for entry in entries {
+            let path = entry?.path();
+            let Some(stem) = path.file_stem().and_then(|s| s.to_str()) else {
+                continue;
+            };
+            if path.extension().is_none_or(|e| e != "csv") {
+                continue;
+            }
+            let k = cases.iter().position(|c| c == stem).with_context(|| {
+                format!("--merge: {} is not a case of this sweep", path.display())
+            })?;
+            if let Some(first) = &found[k] {
+                anyhow::bail!(
+                    "--merge: case {stem} found twice ({} and {})",
+                    first.display(),
+                    path.display()
+                );
+            }
+            found[k] = Some(path);
+        }
+    }
+    let missing: Vec<&str> = cases
+        .iter()
+        .zip(&found)
+        .filter(|(_, f)| f.is_none())
+        .map(|(c, _)| c.as_str())
+        .collect();
+    anyhow::ensure!(
+        missing.is_empty(),
+        "--merge: {} of {} cases missing: {missing:?} (run them with --case)",
+        missing.len(),
+        cases.len()
+    );
+    let frames = found
+        .into_iter()
+        .flatten()
+        .map(|path| {
+            CsvReadOptions::default()
+                .with_has_header(true)
+                .try_into_reader_with_file_path(Some(path.clone()))
+                .and_then(|r| r.finish())
+                .with_context(|| format!("--merge: reading {}", path.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    concat_as_f64(frames)
+}
+
+/// Stacks frames of the same columns, casting every column that is not text to `f64` first (a CSV read back
+/// infers integers where the writer had whole floats).
+fn concat_as_f64(frames: Vec<DataFrame>) -> anyhow::Result<DataFrame> {
+    let mut all: Option<DataFrame> = None;
+    for df in frames {
+        let columns = df
+            .columns()
+            .iter()
+            .map(|c| match c.dtype() {
+                DataType::String => Ok(c.clone()),
+                _ => c.cast(&DataType::Float64),
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let df = DataFrame::new_infer_height(columns)?;
+        match &mut all {
+            None => all = Some(df),
+            Some(a) => {
+                a.vstack_mut(&df)
+                    .context("the cases' rows have different columns")?;
+            }
+        }
+    }
+    all.context("the sweep has no cases")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -531,5 +795,40 @@ mod tests {
         let e = merge_config(Cfg::default(), Some(r#"{"particle_radius": -1}"#)).unwrap_err();
         assert!(e.contains("particle_radius"), "{e}");
         assert!(merge_config(Cfg::default(), Some("{not json")).is_err());
+    }
+
+    #[test]
+    fn merge_joins_cases_in_order_and_names_missing_repeated_and_foreign_ones() {
+        let root = std::env::temp_dir().join(format!("porous_sph_merge_{}", std::process::id()));
+        let (a, b) = (root.join("a"), root.join("b/cases"));
+        std::fs::create_dir_all(a.join("cases")).unwrap();
+        std::fs::create_dir_all(&b).unwrap();
+        let frame = |name: &str, x: i64| {
+            DataFrame::new_infer_height(vec![
+                Column::new("case".into(), [name]),
+                Column::new("x".into(), [x]),
+            ])
+            .unwrap()
+        };
+        write_csv(&mut frame("one", 1), &a.join("cases/one.csv")).unwrap();
+        write_csv(&mut frame("two", 2), &b.join("two.csv")).unwrap();
+        let cases = ["two".to_string(), "one".to_string()];
+        let df = merge_cases(&cases, &[a.clone(), root.join("b")]).unwrap();
+        let x: Vec<f64> = df
+            .column("x")
+            .unwrap()
+            .f64()
+            .unwrap()
+            .into_no_null_iter()
+            .collect();
+        assert_eq!(x, [2.0, 1.0], "case order, integers read back as f64");
+        let three = ["one".to_string(), "two".to_string(), "three".to_string()];
+        let e = merge_cases(&three, &[a.clone(), b.clone()]).unwrap_err();
+        assert!(format!("{e:#}").contains("three"), "{e:#}");
+        let e = merge_cases(&cases, &[a.clone(), b.clone(), b.clone()]).unwrap_err();
+        assert!(format!("{e:#}").contains("twice"), "{e:#}");
+        let e = merge_cases(&cases[..1], &[a.clone(), b.clone()]).unwrap_err();
+        assert!(format!("{e:#}").contains("not a case"), "{e:#}");
+        std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -40,7 +40,7 @@ use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::run::Observer;
 use porous_sph::scene::{
     Boundary, BoxShape, FluidBlock, FluidMaterial, Inflow, PorousBody, PressureSolverSettings,
-    Scene, Shape, TankShape, TimeStep,
+    Scene, Shape, TankShape, TimeStep, VelocitySolverSettings,
 };
 use porous_sph::solver::{Simulation, StepStats};
 use porous_sph::study::{
@@ -85,6 +85,8 @@ struct Config {
     /// Pressure solver tolerance (average relative density error). 5e-4 and 1e-4 gave the same line (RMS 2.8 % and
     /// 2.7 % of the height, exit 0.263 and 0.259 m, quick size) at 8 against 23 pressure iterations per step.
     pressure_tolerance: Real,
+    /// Relative residual at which the coupled velocity solve (CG) stops.
+    cg_tolerance: Real,
     /// CFL number of the adaptive time step.
     cfl: Real,
     /// Largest time step in seconds.
@@ -118,6 +120,7 @@ impl Default for Config {
             depth: 0.1,
             viscosity: 0.01,
             pressure_tolerance: 5e-4,
+            cg_tolerance: 1e-4,
             cfl: 0.4,
             max_dt: 0.002,
             steady_window: 4.0,
@@ -151,6 +154,7 @@ impl StudyConfig for Config {
             ("tail_length", self.tail_length),
             ("depth", self.depth),
             ("pressure_tolerance", self.pressure_tolerance),
+            ("cg_tolerance", self.cg_tolerance),
             ("cfl", self.cfl),
             ("max_dt", self.max_dt),
             ("steady_window", self.steady_window),
@@ -257,7 +261,10 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
             max_iterations: 200,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
+        velocity_solver: VelocitySolverSettings {
+            tolerance: c.cg_tolerance,
+            ..Default::default()
+        },
         fluid_blocks: vec![FluidBlock {
             min: point(d, x0, 0.0, 0.0),
             max: point(d, c.upstream_slope * c.water_level, c.water_level, z),

@@ -30,10 +30,12 @@ use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::run::Observer;
 use porous_sph::scene::{
     Boundary, BoxShape, Coupling, FluidBlock, FluidMaterial, PorousBody, PressureSolverSettings,
-    Scene, Shape, TankShape, TimeStep,
+    Scene, Shape, TankShape, TimeStep, VelocitySolverSettings,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_fraction, require_positive, Study, StudyConfig};
+use porous_sph::study::{
+    require_dim, require_fraction, require_parts, require_positive, Study, StudyConfig,
+};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "seepage_study";
@@ -51,7 +53,7 @@ struct Config {
     channel_width: Real,
     /// Column height in metres.
     column_height: Real,
-    /// Drag viscosities `μ_por` of the Darcy column in Pa·s (at least two).
+    /// Drag viscosities `μ_por` of the Darcy column in Pa·s (the spread check needs at least two).
     drag_viscosities: Vec<Real>,
     /// Time steps of the Δt-independence check in seconds (run at the middle drag viscosity).
     time_steps: Vec<Real>,
@@ -80,7 +82,14 @@ struct Config {
     /// `water_column_study`); the drainage speeds here are mm/s, so the default is 1e-5 (at 5e-4 the run at
     /// Δt = 0.5 ms drained 43 % too fast).
     pressure_tolerance: Real,
+    /// Relative residual at which the coupled velocity solve (CG) stops.
+    cg_tolerance: Real,
+    /// Which parts run: `darcy` (a), `resolution` (c, physical parameters) and `wall` (the jet).
+    parts: Vec<String>,
 }
+
+/// The parts of the study, in the order they run.
+const PARTS: [&str; 3] = ["darcy", "resolution", "wall"];
 
 impl Default for Config {
     fn default() -> Self {
@@ -103,6 +112,8 @@ impl Default for Config {
             jet_time: 0.3,
             viscosity: 0.01,
             pressure_tolerance: 1e-5,
+            cg_tolerance: 1e-4,
+            parts: PARTS.iter().map(|p| p.to_string()).collect(),
         }
     }
 }
@@ -129,7 +140,9 @@ impl StudyConfig for Config {
             ("jet_time", self.jet_time),
             ("pressure_tolerance", self.pressure_tolerance),
             ("permeability", self.permeability),
+            ("cg_tolerance", self.cg_tolerance),
         ])?;
+        require_parts(&self.parts, &PARTS)?;
         require_fraction(&[
             ("porosity", self.porosity),
             ("wall_porosity", self.wall_porosity),
@@ -137,8 +150,8 @@ impl StudyConfig for Config {
         if self.measure_from >= self.drain_time {
             return Err("config field `measure_from` must be less than `drain_time`".into());
         }
-        if self.drag_viscosities.len() < 2 {
-            return Err("config field `drag_viscosities` needs at least two values".into());
+        if self.drag_viscosities.is_empty() {
+            return Err("config field `drag_viscosities` needs at least one value".into());
         }
         for (name, list) in [
             ("drag_viscosities", &self.drag_viscosities),
@@ -178,7 +191,10 @@ fn base_scene(c: &Config, dt: Real, end_time: Real) -> Scene {
             max_iterations: 200,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
+        velocity_solver: VelocitySolverSettings {
+            tolerance: c.cg_tolerance,
+            ..Default::default()
+        },
         fluid_blocks: Vec::new(),
         boundaries: Vec::new(),
         porous_bodies: Vec::new(),
@@ -320,7 +336,7 @@ fn darcy<const D: usize>(study: &mut Study, c: &Config) {
         }
     }
     let products: Vec<Real> = rows.iter().map(|r| r.speed * r.drag).collect();
-    if products.len() == c.drag_viscosities.len() {
+    if products.len() == c.drag_viscosities.len() && products.len() >= 2 {
         let (lo, hi) = products
             .iter()
             .fold((Real::INFINITY, 0.0 as Real), |(a, b), &p| {
@@ -660,14 +676,27 @@ fn wall<const D: usize>(study: &mut Study, c: &Config) {
 
 fn main() {
     let (mut study, config) = Study::start::<Config>(STUDY);
+    let runs = |part: &str| config.parts.iter().any(|p| p == part);
     if config.dim == 2 {
-        darcy::<2>(&mut study, &config);
-        resolution::<2>(&mut study, &config);
-        wall::<2>(&mut study, &config);
+        if runs("darcy") {
+            darcy::<2>(&mut study, &config);
+        }
+        if runs("resolution") {
+            resolution::<2>(&mut study, &config);
+        }
+        if runs("wall") {
+            wall::<2>(&mut study, &config);
+        }
     } else {
-        darcy::<3>(&mut study, &config);
-        resolution::<3>(&mut study, &config);
-        wall::<3>(&mut study, &config);
+        if runs("darcy") {
+            darcy::<3>(&mut study, &config);
+        }
+        if runs("resolution") {
+            resolution::<3>(&mut study, &config);
+        }
+        if runs("wall") {
+            wall::<3>(&mut study, &config);
+        }
     }
     study.finish();
 }

@@ -13,9 +13,10 @@ use porous_sph::math::{max_along, Real};
 use porous_sph::run::Observer;
 use porous_sph::scene::{
     Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep,
+    VelocitySolverSettings,
 };
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_dim, require_positive, Study, StudyConfig};
+use porous_sph::study::{require_dim, require_parts, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "water_column_study";
@@ -66,7 +67,14 @@ struct Config {
     cfl: Real,
     /// Largest time step in seconds.
     max_dt: Real,
+    /// Relative residual at which the implicit viscosity solve (CG) stops.
+    cg_tolerance: Real,
+    /// Which parts run: `hydrostatic` (the resting column) and `dam_break` (Martin & Moyce).
+    parts: Vec<String>,
 }
+
+/// The parts of the study, in the order they run.
+const PARTS: [&str; 2] = ["hydrostatic", "dam_break"];
 
 impl Default for Config {
     fn default() -> Self {
@@ -83,6 +91,8 @@ impl Default for Config {
             rest_pressure_tolerance: 1e-6,
             cfl: 0.4,
             max_dt: 2e-3,
+            cg_tolerance: 1e-4,
+            parts: PARTS.iter().map(|p| p.to_string()).collect(),
         }
     }
 }
@@ -108,7 +118,9 @@ impl StudyConfig for Config {
             ("rest_pressure_tolerance", self.rest_pressure_tolerance),
             ("cfl", self.cfl),
             ("max_dt", self.max_dt),
+            ("cg_tolerance", self.cg_tolerance),
         ])?;
+        require_parts(&self.parts, &PARTS)?;
         if self.tank_length < 2.0 * self.column_width {
             return Err(format!(
                 "config field `tank_length` must be at least 2 × column_width = {} (got {})",
@@ -147,7 +159,10 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
             max_iterations: 2000,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
+        velocity_solver: VelocitySolverSettings {
+            tolerance: c.cg_tolerance,
+            ..Default::default()
+        },
         fluid_blocks: vec![FluidBlock {
             min: vec![0.0; d],
             max: block_max,
@@ -386,12 +401,20 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
 
 fn main() {
     let (mut study, config) = Study::start::<Config>(STUDY);
-    if config.dim == 2 {
-        hydrostatic::<2>(&mut study, &config);
-        dam_break::<2>(&mut study, &config);
-    } else {
-        hydrostatic::<3>(&mut study, &config);
-        dam_break::<3>(&mut study, &config);
+    let runs = |part: &str| config.parts.iter().any(|p| p == part);
+    if runs("hydrostatic") {
+        if config.dim == 2 {
+            hydrostatic::<2>(&mut study, &config);
+        } else {
+            hydrostatic::<3>(&mut study, &config);
+        }
+    }
+    if runs("dam_break") {
+        if config.dim == 2 {
+            dam_break::<2>(&mut study, &config);
+        } else {
+            dam_break::<3>(&mut study, &config);
+        }
     }
     study.finish();
 }

@@ -383,6 +383,44 @@ impl Recorder {
         })
     }
 
+    /// Logs 2D points at `prefix/path` on the `sim_time` timeline, like [`log_line`](Self::log_line) (below
+    /// `analysis/` in the case's analysis view; y negated on the way to the viewer), for scattered results such
+    /// as the runs of a sweep.
+    pub fn log_points(
+        &self,
+        path: &str,
+        sim_time: f64,
+        points: &[[f64; 2]],
+        color: [u8; 3],
+    ) -> anyhow::Result<()> {
+        let Some(rec) = &self.stream else {
+            return Ok(());
+        };
+        let positions: Vec<[f32; 2]> = points
+            .iter()
+            .map(|p| [p[0] as f32, -(p[1] as f32)])
+            .collect();
+        rec.reset_time();
+        rec.set_duration_secs(SIM_TIME, sim_time);
+        let entity = self.entity(path);
+        rec.log(
+            entity.as_str(),
+            &Points2D::new(positions)
+                .with_colors([Color::from_rgb(color[0], color[1], color[2])])
+                .with_radii([0.02])
+                .with_draw_order(OVERLAY_DRAW_ORDER),
+        )
+        .with_context(|| format!("logging points {entity}"))?;
+        let analysis = path.trim_start_matches('/').starts_with("analysis/");
+        self.update_layout(|c| {
+            if analysis {
+                c.analysis_lines = true
+            } else {
+                c.scene_lines = true
+            }
+        })
+    }
+
     /// Logs one value of a scalar series at `prefix/path`, at `sim_time` and `step`.
     pub fn log_scalar(
         &self,

@@ -674,29 +674,26 @@ fn wall<const D: usize>(study: &mut Study, c: &Config) {
     );
 }
 
+/// Runs the configured parts in their order.
+fn run_parts<const D: usize>(study: &mut Study, c: &Config) {
+    let runs = |part: &str| c.parts.iter().any(|p| p == part);
+    if runs("darcy") {
+        darcy::<D>(study, c);
+    }
+    if runs("resolution") {
+        resolution::<D>(study, c);
+    }
+    if runs("wall") {
+        wall::<D>(study, c);
+    }
+}
+
 fn main() {
     let (mut study, config) = Study::start::<Config>(STUDY);
-    let runs = |part: &str| config.parts.iter().any(|p| p == part);
     if config.dim == 2 {
-        if runs("darcy") {
-            darcy::<2>(&mut study, &config);
-        }
-        if runs("resolution") {
-            resolution::<2>(&mut study, &config);
-        }
-        if runs("wall") {
-            wall::<2>(&mut study, &config);
-        }
+        run_parts::<2>(&mut study, &config);
     } else {
-        if runs("darcy") {
-            darcy::<3>(&mut study, &config);
-        }
-        if runs("resolution") {
-            resolution::<3>(&mut study, &config);
-        }
-        if runs("wall") {
-            wall::<3>(&mut study, &config);
-        }
+        run_parts::<3>(&mut study, &config);
     }
     study.finish();
 }

@@ -399,22 +399,23 @@ fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
     study.log_comparison("front", end, &expected, &measured);
 }
 
-fn main() {
-    let (mut study, config) = Study::start::<Config>(STUDY);
-    let runs = |part: &str| config.parts.iter().any(|p| p == part);
+/// Runs the configured parts in their order.
+fn run_parts<const D: usize>(study: &mut Study, c: &Config) {
+    let runs = |part: &str| c.parts.iter().any(|p| p == part);
     if runs("hydrostatic") {
-        if config.dim == 2 {
-            hydrostatic::<2>(&mut study, &config);
-        } else {
-            hydrostatic::<3>(&mut study, &config);
-        }
+        hydrostatic::<D>(study, c);
     }
     if runs("dam_break") {
-        if config.dim == 2 {
-            dam_break::<2>(&mut study, &config);
-        } else {
-            dam_break::<3>(&mut study, &config);
-        }
+        dam_break::<D>(study, c);
+    }
+}
+
+fn main() {
+    let (mut study, config) = Study::start::<Config>(STUDY);
+    if config.dim == 2 {
+        run_parts::<2>(&mut study, &config);
+    } else {
+        run_parts::<3>(&mut study, &config);
     }
     study.finish();
 }

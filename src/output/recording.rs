@@ -270,6 +270,14 @@ pub struct Recorder {
     flush_context: String,
 }
 
+/// 2D points for the viewer, whose y axis points down: y negated, as `f32`.
+fn y_up(points: &[[f64; 2]]) -> Vec<[f32; 2]> {
+    points
+        .iter()
+        .map(|p| [p[0] as f32, -(p[1] as f32)])
+        .collect()
+}
+
 impl Recorder {
     /// Opens a recording for application `app_id`. [`RrdTarget::None`] gives a recorder that does nothing.
     pub fn new(app_id: &str, target: &RrdTarget) -> anyhow::Result<Self> {
@@ -359,20 +367,22 @@ impl Recorder {
         let Some(rec) = &self.stream else {
             return Ok(());
         };
-        let strip: Vec<[f32; 2]> = points
-            .iter()
-            .map(|p| [p[0] as f32, -(p[1] as f32)])
-            .collect();
+        let entity = self.entity(path);
         rec.reset_time();
         rec.set_duration_secs(SIM_TIME, sim_time);
-        let entity = self.entity(path);
         rec.log(
             entity.as_str(),
-            &LineStrips2D::new([strip])
+            &LineStrips2D::new([y_up(points)])
                 .with_colors([Color::from_rgb(color[0], color[1], color[2])])
                 .with_draw_order(OVERLAY_DRAW_ORDER),
         )
         .with_context(|| format!("logging line {entity}"))?;
+        self.show_overlay(path)
+    }
+
+    /// Records in the layout that an overlay was logged at `path`: in the analysis view below `analysis/`, over
+    /// the particles elsewhere.
+    fn show_overlay(&self, path: &str) -> anyhow::Result<()> {
         let analysis = path.trim_start_matches('/').starts_with("analysis/");
         self.update_layout(|c| {
             if analysis {
@@ -396,29 +406,18 @@ impl Recorder {
         let Some(rec) = &self.stream else {
             return Ok(());
         };
-        let positions: Vec<[f32; 2]> = points
-            .iter()
-            .map(|p| [p[0] as f32, -(p[1] as f32)])
-            .collect();
+        let entity = self.entity(path);
         rec.reset_time();
         rec.set_duration_secs(SIM_TIME, sim_time);
-        let entity = self.entity(path);
         rec.log(
             entity.as_str(),
-            &Points2D::new(positions)
+            &Points2D::new(y_up(points))
                 .with_colors([Color::from_rgb(color[0], color[1], color[2])])
                 .with_radii([0.02])
                 .with_draw_order(OVERLAY_DRAW_ORDER),
         )
         .with_context(|| format!("logging points {entity}"))?;
-        let analysis = path.trim_start_matches('/').starts_with("analysis/");
-        self.update_layout(|c| {
-            if analysis {
-                c.analysis_lines = true
-            } else {
-                c.scene_lines = true
-            }
-        })
+        self.show_overlay(path)
     }
 
     /// Logs one value of a scalar series at `prefix/path`, at `sim_time` and `step`.

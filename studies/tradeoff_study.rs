@@ -101,7 +101,7 @@ impl Default for Config {
 }
 
 impl StudyConfig for Config {
-    /// Short, coarse runs (a couple of minutes in all on two cores).
+    /// Short, coarse runs (about three minutes in all on two cores).
     fn quick() -> Self {
         Self {
             water_column: Sweep {
@@ -121,7 +121,7 @@ impl StudyConfig for Config {
             dam: Sweep {
                 radii: vec![0.04, 0.02],
                 time_steps: vec![0.002, 0.001],
-                pressure_tolerances: vec![5e-4, 1e-4],
+                pressure_tolerances: vec![5e-4],
                 cg_tolerances: vec![1e-4],
                 overrides: Map::new(),
             },

@@ -76,7 +76,7 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             water_column: Sweep {
-                radii: vec![0.02, 0.01, 0.005, 0.0025],
+                radii: vec![0.02, 0.01, 0.005],
                 time_steps: vec![0.002, 0.001],
                 pressure_tolerances: vec![1e-6, 1e-5, 1e-4],
                 cg_tolerances: vec![1e-4, 1e-6],

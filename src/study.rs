@@ -15,13 +15,13 @@
 //! unstable (its outputs are flushed and the failure is in the report).
 
 use crate::math::Real;
-use crate::output::{write_csv, Recorder, RrdTarget, TableWriter};
+use crate::output::{read_csv, write_csv, Recorder, RrdTarget, TableWriter};
 use crate::run::{run, Observer, RunError};
 use crate::scene::Scene;
 use crate::solver::Simulation;
 use anyhow::Context;
 use clap::Parser;
-use polars::prelude::{Column, CsvReadOptions, DataFrame, DataType, SerReader};
+use polars::prelude::{Column, DataFrame, DataType};
 use serde::{de::DeserializeOwned, Serialize};
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -708,13 +708,7 @@ pub fn merge_cases(cases: &[String], dirs: &[PathBuf]) -> anyhow::Result<DataFra
     let frames = found
         .into_iter()
         .flatten()
-        .map(|path| {
-            CsvReadOptions::default()
-                .with_has_header(true)
-                .try_into_reader_with_file_path(Some(path.clone()))
-                .and_then(|r| r.finish())
-                .with_context(|| format!("--merge: reading {}", path.display()))
-        })
+        .map(|path| read_csv(&path).context("--merge"))
         .collect::<anyhow::Result<Vec<_>>>()?;
     concat_as_f64(frames)
 }

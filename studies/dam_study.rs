@@ -363,8 +363,11 @@ impl Geometry {
             .collect()
     }
 
-    /// Top of the seepage face on a line sampled in the bins (see [`DamProbe::seepage_face_top`]): from the toe
-    /// upstream, the highest bin of the contiguous run that is saturated to its top row (`wet_top`).
+    /// Top of the seepage face: where the phreatic line meets the downstream face. From the toe upstream, the
+    /// contiguous bins saturated up to the surface (`wet_top`) form the seepage face; its highest bin's line height
+    /// (its top row + r, the line's own convention) is the exit point. This reads Casagrande's definition on the
+    /// measured line itself, so it does not depend on how much water trickles down the face (the film on the face
+    /// thins as the discharge falls, and a film-top measure falls with it). `None` if the toe's bin is not wet.
     fn seepage_face_top(&self, line: &[Real], wet_top: &[Option<bool>]) -> Option<Real> {
         let mut exit = None;
         for b in (0..self.bins).rev() {
@@ -522,15 +525,6 @@ impl<'a> DamProbe<'a> {
         (height, wet_top)
     }
 
-    /// Top of the seepage face: where the phreatic line meets the downstream face. From the toe upstream, the
-    /// contiguous bins saturated up to the surface form the seepage face; its highest bin's line height (its top
-    /// row + r, the line's own convention) is the exit point. This reads Casagrande's definition on the measured
-    /// line itself, so it does not depend on how much water trickles down the face (the film on the face thins as
-    /// the discharge falls, and a film-top measure falls with it). `None` if the toe's bin is not wet.
-    fn seepage_face_top(&self, line: &[Real], wet_top: &[Option<bool>]) -> Option<Real> {
-        self.geometry.seepage_face_top(line, wet_top)
-    }
-
     /// Height of the top of the water film leaving the downstream face, a diagnostic next to the exit point (fluid particles between
     /// `r/2` and `4r` outside the face; the third highest, so that a stray droplet does not count), measured like
     /// the phreatic line: the water of a particle reaches `r` above its centre (a bin saturated to its top row
@@ -639,7 +633,7 @@ impl<const D: usize> Observer<D> for DamProbe<'_> {
         if stats.time + 1e-12 >= self.next_sample {
             self.next_sample += self.sample_interval;
             let (sample, wet_top) = self.sample_line(sim);
-            if let Some(y) = self.seepage_face_top(&sample, &wet_top) {
+            if let Some(y) = self.geometry.seepage_face_top(&sample, &wet_top) {
                 self.exit_sum += y;
                 self.exit_count += 1;
             }

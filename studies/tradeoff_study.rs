@@ -31,6 +31,7 @@
 
 use polars::prelude::{Column, DataFrame};
 use porous_sph::math::Real;
+use porous_sph::output::read_csv;
 use porous_sph::study::{Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
@@ -290,14 +291,6 @@ fn program(name: &str) -> anyhow::Result<PathBuf> {
         path.display()
     );
     Ok(path)
-}
-
-fn read_csv(path: &Path) -> anyhow::Result<DataFrame> {
-    use polars::prelude::{CsvReadOptions, SerReader};
-    Ok(CsvReadOptions::default()
-        .with_has_header(true)
-        .try_into_reader_with_file_path(Some(path.to_path_buf()))?
-        .finish()?)
 }
 
 fn f64_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<Real>> {

@@ -364,25 +364,31 @@ impl Recorder {
         points: &[[f64; 2]],
         color: [u8; 3],
     ) -> anyhow::Result<()> {
+        self.log_overlay(
+            path,
+            sim_time,
+            &LineStrips2D::new([y_up(points)])
+                .with_colors([Color::from_rgb(color[0], color[1], color[2])])
+                .with_draw_order(OVERLAY_DRAW_ORDER),
+        )
+    }
+
+    /// Logs an overlay `archetype` at `prefix/path` on the `sim_time` timeline only and records it in the layout:
+    /// in the analysis view below `analysis/`, over the particles elsewhere.
+    fn log_overlay(
+        &self,
+        path: &str,
+        sim_time: f64,
+        archetype: &impl rerun::AsComponents,
+    ) -> anyhow::Result<()> {
         let Some(rec) = &self.stream else {
             return Ok(());
         };
         let entity = self.entity(path);
         rec.reset_time();
         rec.set_duration_secs(SIM_TIME, sim_time);
-        rec.log(
-            entity.as_str(),
-            &LineStrips2D::new([y_up(points)])
-                .with_colors([Color::from_rgb(color[0], color[1], color[2])])
-                .with_draw_order(OVERLAY_DRAW_ORDER),
-        )
-        .with_context(|| format!("logging line {entity}"))?;
-        self.show_overlay(path)
-    }
-
-    /// Records in the layout that an overlay was logged at `path`: in the analysis view below `analysis/`, over
-    /// the particles elsewhere.
-    fn show_overlay(&self, path: &str) -> anyhow::Result<()> {
+        rec.log(entity.as_str(), archetype)
+            .with_context(|| format!("logging overlay {entity}"))?;
         let analysis = path.trim_start_matches('/').starts_with("analysis/");
         self.update_layout(|c| {
             if analysis {
@@ -403,21 +409,14 @@ impl Recorder {
         points: &[[f64; 2]],
         color: [u8; 3],
     ) -> anyhow::Result<()> {
-        let Some(rec) = &self.stream else {
-            return Ok(());
-        };
-        let entity = self.entity(path);
-        rec.reset_time();
-        rec.set_duration_secs(SIM_TIME, sim_time);
-        rec.log(
-            entity.as_str(),
+        self.log_overlay(
+            path,
+            sim_time,
             &Points2D::new(y_up(points))
                 .with_colors([Color::from_rgb(color[0], color[1], color[2])])
                 .with_radii([0.02])
                 .with_draw_order(OVERLAY_DRAW_ORDER),
         )
-        .with_context(|| format!("logging points {entity}"))?;
-        self.show_overlay(path)
     }
 
     /// Logs one value of a scalar series at `prefix/path`, at `sim_time` and `step`.

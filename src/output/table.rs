@@ -24,8 +24,8 @@ use crate::run::Observer;
 use crate::solver::{Simulation, StepStats};
 use anyhow::Context as _;
 use polars::prelude::{
-    ChunkFull, Column, CsvWriter, DataFrame, Float64Chunked, IntoColumn, ParquetReader,
-    ParquetWriter, PolarsResult, SerReader, SerWriter, StringChunked, UInt64Chunked,
+    ChunkFull, Column, CsvReadOptions, CsvWriter, DataFrame, Float64Chunked, IntoColumn,
+    ParquetReader, ParquetWriter, PolarsResult, SerReader, SerWriter, StringChunked, UInt64Chunked,
 };
 use std::fs::File;
 use std::io::Write as _;
@@ -83,6 +83,15 @@ pub const PARTICLE_COLUMNS: [&str; 14] = [
     "pressure",
     "saturation",
 ];
+
+/// Reads a CSV with a header (the column types inferred) from `path`.
+pub fn read_csv(path: &Path) -> anyhow::Result<DataFrame> {
+    CsvReadOptions::default()
+        .with_has_header(true)
+        .try_into_reader_with_file_path(Some(path.to_path_buf()))
+        .and_then(|r| r.finish())
+        .with_context(|| format!("reading {}", path.display()))
+}
 
 /// Writes `df` as CSV with a header to `path` (replacing it).
 pub fn write_csv(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {

@@ -17,7 +17,7 @@
 //! porous parts), so the saving is visible. The solver knows nothing of outputs: observers read [`Simulation`]'s
 //! state through its accessors and the returned statistics.
 
-use crate::bodies::{self, ContactWall, ElasticBodies, RigidBody};
+use crate::bodies::{self, ContactShape, ContactWall, ElasticBodies, RigidBody};
 use crate::kernel::CubicSpline;
 use crate::kinematic::MovingWall;
 use crate::math::{
@@ -29,8 +29,8 @@ use crate::model::{capillary, coupling, density, drag, elasticity, implicit, pre
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
-    self, BodyKind, Boundary, Coupling, PressureSolverSettings, Scene, SceneError, Shape, TimeStep,
-    VelocitySolverSettings,
+    self, BodyKind, Boundary, BoxShape, Coupling, PressureSolverSettings, Scene, SceneError, Shape,
+    TimeStep, VelocitySolverSettings,
 };
 use crate::sources::Sources;
 use std::time::Instant;
@@ -239,6 +239,11 @@ pub struct Simulation<const D: usize> {
     elastic: Option<ElasticBodies<D>>,
     /// The scene's walls (for the contact of rigid and elastic bodies).
     walls: Vec<Boundary>,
+    /// The boxes of the fixed porous bodies when some body moves: rigid and elastic bodies meet them as obstacles
+    /// (the same frictionless contact as with the walls), so a dropped body lands on a porous floor.
+    fixed_body_boxes: Vec<BoxShape>,
+    /// Fixed porous bodies that are not boxes while some body moves: moving bodies pass through them (warned).
+    passable_bodies: Vec<usize>,
     /// The walls that move along a path (kinematic boundaries), their samples in `boundary`.
     moving_walls: Vec<MovingWall<D>>,
     /// `α₀` and `β_cap` per solid particle.
@@ -463,6 +468,28 @@ impl<const D: usize> Simulation<D> {
             })
             .collect();
         let elastic = elastic_bodies(scene, &solid, &kernel);
+        let some_body_moves = scene
+            .porous_bodies
+            .iter()
+            .any(|b| b.kind != BodyKind::Fixed);
+        let passable_bodies: Vec<usize> = scene
+            .porous_bodies
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| {
+                some_body_moves && b.kind == BodyKind::Fixed && !matches!(b.shape, Shape::Box(_))
+            })
+            .map(|(k, _)| k)
+            .collect();
+        let fixed_body_boxes = scene
+            .porous_bodies
+            .iter()
+            .filter(|b| some_body_moves && b.kind == BodyKind::Fixed)
+            .filter_map(|b| match &b.shape {
+                Shape::Box(b) => Some(b.clone()),
+                _ => None,
+            })
+            .collect();
         Ok(Self {
             settings: Settings {
                 particle_radius: r,
@@ -489,6 +516,8 @@ impl<const D: usize> Simulation<D> {
             rigid,
             elastic,
             walls: scene.boundaries.clone(),
+            fixed_body_boxes,
+            passable_bodies,
             moving_walls,
             solid_adhesion: solid
                 .body
@@ -572,6 +601,12 @@ impl<const D: usize> Simulation<D> {
         let h = self.kernel.support();
         let r = self.settings.particle_radius;
         let limit = (2.0 * r / (0.75 * h)).powi(D as i32);
+        let passable = self.passable_bodies.iter().map(|k| {
+            format!(
+                "porous_bodies[{k}]: a fixed body that is not a box: rigid and elastic bodies do not meet it by \
+                 contact (only box-shaped fixed bodies are obstacles) and pass through its skeleton"
+            )
+        });
         self.bodies
             .iter()
             .enumerate()
@@ -586,6 +621,7 @@ impl<const D: usize> Simulation<D> {
                     0.75 * h / r,
                 )
             })
+            .chain(passable)
             .collect()
     }
 
@@ -1335,7 +1371,11 @@ impl<const D: usize> Simulation<D> {
         };
         self.integrate(dt);
         if self.solids_move() {
-            let walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
+            let mut walls = ContactWall::at_end_of_step(&self.walls, self.time, dt);
+            walls.extend(self.fixed_body_boxes.iter().map(|b| ContactWall {
+                shape: ContactShape::Obstacle(b.clone()),
+                velocity: Vector::<D>::zeros(),
+            }));
             if !self.rigid.is_empty() {
                 self.move_rigid_bodies(&walls, dt);
             }

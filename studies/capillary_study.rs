@@ -163,11 +163,13 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
                 min: vec![0.0, 0.0],
                 max: vec![b0, c.water_level],
                 velocity: None,
+                ..Default::default()
             },
             FluidBlock {
                 min: vec![b1, 0.0],
                 max: vec![length, c.water_level],
                 velocity: None,
+                ..Default::default()
             },
         ],
         boundaries: vec![Boundary::Tank(TankShape {

@@ -269,6 +269,7 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
             min: point(d, x0, 0.0, 0.0),
             max: point(d, c.upstream_slope * c.water_level, c.water_level, z),
             velocity: None,
+            ..Default::default()
         }],
         boundaries: vec![Boundary::Tank(TankShape {
             min: point(d, x0, 0.0, 0.0),

@@ -168,6 +168,7 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             min: fluid_min,
             max: fluid_max,
             velocity: None,
+            ..Default::default()
         }],
         boundaries: vec![Boundary::Tank(TankShape {
             min: vec![0.0; d],

@@ -243,6 +243,7 @@ fn column_scene(c: &Config, drag: Real, dt: Real) -> (Scene, Real, Real) {
         min: vec![0.0; d],
         max: point(d, w, 2.0 * c.particle_radius),
         velocity: None,
+        ..Default::default()
     }];
     (s, bottom, top)
 }
@@ -527,6 +528,7 @@ fn jet<const D: usize>(study: &mut Study, c: &Config, drag: Real, coupling: Coup
         min: block_min,
         max: block_max,
         velocity: Some(velocity),
+        ..Default::default()
     }];
     let mut slab_min = vec![0.0; d];
     slab_min[0] = 3.0 * w;

@@ -219,6 +219,7 @@ fn scene(c: &Config) -> Scene {
             min: corner(0.0, 0.0, 0.0),
             max: corner(c.tank_length, c.tank_width, c.water_depth),
             velocity: None,
+            ..Default::default()
         }],
         boundaries: vec![Boundary::Tank(TankShape {
             min: corner(0.0, 0.0, 0.0),

@@ -167,6 +167,7 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
             min: vec![0.0; d],
             max: block_max,
             velocity: None,
+            ..Default::default()
         }],
         boundaries: vec![Boundary::Tank(TankShape {
             min: vec![0.0; d],

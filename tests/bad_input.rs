@@ -92,6 +92,11 @@ fn malformed_scenes_are_rejected_with_exit_code_2() {
         ("fluid_outside_tank", variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.6]"), "fluid_blocks[0]"),
         ("inverted_block", variant("\"max\": [0.2, 0.2]", "\"max\": [-0.2, 0.2]"), "fluid_blocks[0].max"),
         ("empty_scene", variant("[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}]", "[]"), "fluid_blocks"),
+        (
+            "negative_velocity_noise",
+            variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.2], \"velocity_noise\": -1"),
+            "fluid_blocks[0].velocity_noise",
+        ),
         ("block_wrong_dimension", variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.2, 0.2]"), "fluid_blocks[0].max"),
         ("too_many_particles", variant("0.02", "0.00001"), "particle_radius"),
         (

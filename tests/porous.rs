@@ -615,3 +615,52 @@ fn rigid_porous_bodies_sink_or_float_after_their_solid_density() {
         }
     }
 }
+
+#[test]
+fn a_rigid_body_dropped_onto_a_fixed_porous_floor_lands_on_it() {
+    // A dry rigid disc (radius 0.05 m) falls 0.2 m onto a fixed porous floor [0, 0.4] × [0, 0.1]. Contact keeps
+    // every particle r from the floor's top face (the same rule as for walls), so at rest the disc's lowest
+    // particle centre is at 0.1 + r and no disc particle is ever inside the floor.
+    let r = 0.005;
+    let scene = Scene::from_json(&format!(
+        r#"{{
+        "dim": 2, "particle_radius": {r}, "end_time": 0.6, "time_step": {{"fixed": 0.001}},
+        "porous_bodies": [
+            {{"shape": {{"box": {{"min": [0.0, 0.0], "max": [0.4, 0.1]}}}}, "porosity": 0.5,
+              "solid_density": 1500.0}},
+            {{"shape": {{"sphere": {{"center": [0.2, 0.35], "radius": 0.05}}}}, "porosity": 0.5,
+              "solid_density": 1500.0, "kind": "rigid"}}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0], "max": [0.4, 0.6], "open_top": true}}}}]
+    }}"#
+    ))
+    .unwrap();
+    let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
+    let floor = sim.bodies()[0].particles;
+    let lowest = |sim: &Simulation<2>| {
+        sim.solid().position[floor..]
+            .iter()
+            .map(|x| x[1])
+            .fold(Real::MAX, Real::min)
+    };
+    // Free fall from 0.35 − 0.05 + r to 0.1 + r: 0.2 m, about 0.2 s.
+    while sim.time() < 0.6 {
+        sim.step().unwrap();
+        assert!(
+            lowest(&sim) >= 0.1 + r - 1e-9,
+            "t = {}: {}",
+            sim.time(),
+            lowest(&sim)
+        );
+    }
+    let y = lowest(&sim);
+    assert!(
+        (y - (0.1 + r)).abs() < 1e-6,
+        "the disc rests at {y}, not on the floor at {}",
+        0.1 + r
+    );
+    let speed = sim.solid().velocity[floor..]
+        .iter()
+        .map(|v| v.norm())
+        .fold(0.0, Real::max);
+    assert!(speed < 1e-6, "the disc still moves at {speed} m/s");
+}

@@ -196,7 +196,7 @@ impl Default for VelocitySolverSettings {
 }
 
 /// An axis-aligned block of fluid, sampled on a lattice of spacing `2r` starting `r` inside `min`.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FluidBlock {
     /// Lower corner in metres.
@@ -206,6 +206,15 @@ pub struct FluidBlock {
     /// Initial velocity in m/s (default at rest).
     #[serde(default)]
     pub velocity: Option<Vec<Real>>,
+    /// Random perturbation of the initial velocity in m/s (default none): every component of every particle's
+    /// velocity gets an independent uniform value in `[−a, a]`, from a generator seeded by the block's index, so
+    /// the same scene always starts the same way. A stress test of the solver (`stability_study`).
+    #[serde(default)]
+    pub velocity_noise: Option<Real>,
+    /// Keep the block's particles that lie inside porous bodies (by default they are left out). The fluid then
+    /// starts overlapping the solid, its pores overfilled about `1/φ` times: a stress test of the start-up.
+    #[serde(default)]
+    pub overlap_bodies: bool,
 }
 
 /// A static wall shape, sampled as [`BOUNDARY_LAYERS`] layers of boundary particles.

@@ -18,6 +18,8 @@
 use super::{Boundary, PorousBody, Scene, Shape};
 use crate::kernel::CubicSpline;
 use crate::math::{Real, Vector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 /// Layers of boundary particles behind every wall face.
 pub const BOUNDARY_LAYERS: usize = 2;
@@ -162,16 +164,22 @@ pub fn wall_offset<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
 /// Fluid particles of all blocks, in block order.
 pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
     let mut out = FluidSample::default();
-    for b in &scene.fluid_blocks {
+    for (k, b) in scene.fluid_blocks.iter().enumerate() {
         let v = b
             .velocity
             .as_deref()
             .map(Vector::<D>::from_column_slice)
             .unwrap_or_else(Vector::<D>::zeros);
+        let mut rng = ChaCha8Rng::seed_from_u64(k as u64);
+        let noise = b.velocity_noise.unwrap_or(0.0);
         lattice::<D>(&b.min, &b.max, scene.particle_radius, |x| {
-            if !scene.porous_bodies.iter().any(|p| p.shape.contains(&x)) {
+            if b.overlap_bodies || !scene.porous_bodies.iter().any(|p| p.shape.contains(&x)) {
                 out.position.push(x);
-                out.velocity.push(v);
+                out.velocity.push(if noise > 0.0 {
+                    v + Vector::<D>::from_fn(|_, _| rng.random_range(-noise..=noise))
+                } else {
+                    v
+                });
             }
         });
     }
@@ -390,5 +398,48 @@ mod tests {
                 "{what}: offset {delta}"
             );
         }
+    }
+
+    fn block_scene(block: &str) -> Scene {
+        Scene::from_json(&format!(
+            r#"{{"dim": 2, "particle_radius": 0.01, "end_time": 0.1,
+                "fluid_blocks": [{block}],
+                "porous_bodies": [{{"shape": {{"box": {{"min": [0.0, 0.0], "max": [0.2, 0.2]}}}},
+                    "porosity": 0.5, "solid_density": 1500.0}}]}}"#
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn velocity_noise_is_uniform_in_its_range_and_the_same_every_time() {
+        let a = 0.5;
+        let scene = block_scene(&format!(
+            r#"{{"min": [0.0, 0.4], "max": [1.0, 1.4], "velocity": [1.0, 0.0], "velocity_noise": {a}}}"#
+        ));
+        let s = sample_fluid::<2>(&scene);
+        assert_eq!(s.position.len(), 2500);
+        assert_eq!(s.velocity, sample_fluid::<2>(&scene).velocity);
+        let noise: Vec<Real> = s.velocity.iter().flat_map(|v| [v[0] - 1.0, v[1]]).collect();
+        assert!(noise.iter().all(|n| n.abs() <= a));
+        // Uniform on [−a, a]: mean 0, variance a²/3. Over n = 5000 values the mean's standard error is a/√(3n) and
+        // the variance's √((E x⁴ − (E x²)²)/n) = a² √((1/5 − 1/9)/n); allow four standard errors.
+        let n = noise.len() as Real;
+        let mean = noise.iter().sum::<Real>() / n;
+        let var = noise.iter().map(|x| (x - mean).powi(2)).sum::<Real>() / n;
+        assert!(mean.abs() < 4.0 * a / (3.0 * n).sqrt(), "mean {mean}");
+        let se_var = (a.powi(4) * (1.0 / 5.0 - 1.0 / 9.0) / n).sqrt();
+        assert!((var - a * a / 3.0).abs() < 4.0 * se_var, "variance {var}");
+    }
+
+    #[test]
+    fn overlapping_blocks_keep_their_particles_inside_porous_bodies() {
+        // A 0.4 × 0.2 block half over the body [0, 0.2]²: 20 × 10 lattice points, 10 × 10 of them in the body.
+        let block = r#"{"min": [0.0, 0.0], "max": [0.4, 0.2]"#;
+        let apart = sample_fluid::<2>(&block_scene(&format!("{block}}}")));
+        let overlapping = sample_fluid::<2>(&block_scene(&format!(
+            "{block}, \"overlap_bodies\": true}}"
+        )));
+        assert_eq!(apart.position.len(), 100);
+        assert_eq!(overlapping.position.len(), 200);
     }
 }

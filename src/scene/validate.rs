@@ -322,6 +322,15 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         if let Some(v) = &b.velocity {
             vector(&format!("{field}.velocity"), v, dim)?;
         }
+        if let Some(a) = b.velocity_noise {
+            in_range(
+                &format!("{field}.velocity_noise"),
+                a,
+                0.0,
+                1e3,
+                "a speed in [0, 1000] m/s",
+            )?;
+        }
         particle_estimate += (0..dim)
             .map(|d| (b.max[d] - b.min[d]) / spacing)
             .product::<f64>();

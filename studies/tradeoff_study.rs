@@ -31,7 +31,7 @@
 
 use polars::prelude::{Column, DataFrame};
 use porous_sph::math::Real;
-use porous_sph::output::read_csv;
+use porous_sph::output::{f64_column, read_csv, text_column};
 use porous_sph::study::{Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
@@ -291,18 +291,6 @@ fn program(name: &str) -> anyhow::Result<PathBuf> {
         path.display()
     );
     Ok(path)
-}
-
-fn f64_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<Real>> {
-    let c = df.column(name)?.cast(&polars::prelude::DataType::Float64)?;
-    Ok(c.f64()?.into_no_null_iter().collect())
-}
-
-fn text_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<String>> {
-    let c = df.column(name)?.str()?;
-    Ok((0..c.len())
-        .map(|k| c.get(k).unwrap_or_default().to_string())
-        .collect())
 }
 
 /// Runs the child study of `case` into `dir` and reads its report and timing table.

@@ -12,4 +12,4 @@ pub mod recording;
 pub mod table;
 
 pub use recording::{Recorder, RrdTarget};
-pub use table::{read_csv, write_csv, write_parquet, TableWriter};
+pub use table::{f64_column, read_csv, text_column, write_csv, write_parquet, TableWriter};

@@ -93,6 +93,20 @@ pub fn read_csv(path: &Path) -> anyhow::Result<DataFrame> {
         .with_context(|| format!("reading {}", path.display()))
 }
 
+/// The column `name` of `df` as `f64` values (cast from any numeric type; nulls skipped).
+pub fn f64_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<f64>> {
+    let c = df.column(name)?.cast(&polars::prelude::DataType::Float64)?;
+    Ok(c.f64()?.into_no_null_iter().collect())
+}
+
+/// The text column `name` of `df` (a null reads as the empty string).
+pub fn text_column(df: &DataFrame, name: &str) -> anyhow::Result<Vec<String>> {
+    let c = df.column(name)?.str()?;
+    Ok((0..c.len())
+        .map(|k| c.get(k).unwrap_or_default().to_string())
+        .collect())
+}
+
 /// Writes `df` as CSV with a header to `path` (replacing it).
 pub fn write_csv(df: &mut DataFrame, path: &Path) -> anyhow::Result<()> {
     let mut file =

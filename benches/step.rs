@@ -1,5 +1,7 @@
-//! Benchmarks of the fluid step on a 3D block of about 30 000 fluid particles in a tank, and of the porous step
-//! with the lower half of that block a saturated porous body (same space, 38 000 particles of both phases).
+//! Benchmarks of the fluid step on a 3D block of about 30 000 fluid particles in a tank, of the porous step with
+//! the lower half of that block a saturated porous body (same space, 38 000 particles of both phases), and of the
+//! issue's reference scene, capillary seepage into a dry porous block standing in water (about 30 000 particles of
+//! each phase, `capillary_seepage_3d_*`), with its pressure and coupled-CG iterations on their own.
 //!
 //! Throughput is in particles (per step, or per solver iteration for the `*_10_iterations` benches: 10 × N
 //! particle-iterations). Run with `cargo bench --bench step`; `--threads`-like control comes from
@@ -72,22 +74,33 @@ fn porous_benches(c: &mut Criterion) {
     g.finish();
 }
 
-fn benches(c: &mut Criterion) {
-    let mut sim = block();
-    let n = sim.fluid().len() as u64;
-    let dt = 1e-3;
-    let mut g = c.benchmark_group(format!("fluid_block_3d_{n}"));
-    g.sample_size(10);
-    g.throughput(Throughput::Elements(n));
-    g.bench_function("neighbor_search", |b| {
-        b.iter(|| black_box(&mut sim).update_neighbors())
-    });
-    g.bench_function("density", |b| {
-        b.iter(|| black_box(&mut sim).update_densities())
-    });
-    g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+/// Capillary seepage (issue 6's reference scene): a dry porous block 0.3 × 0.3 × 0.32 m (φ = 0.6, μ_por = 5 Pa·s,
+/// α₀ = 500 N/m, β_cap = 0.5; 28 800 solid particles at r = 5 mm) on the floor of a 0.6 × 0.6 m tank of water
+/// 0.12 m deep (32 400 fluid particles), Δt = 1 ms.
+fn capillary_seepage() -> Simulation<3> {
+    let scene = Scene::from_json(
+        r#"{
+        "dim": 3, "particle_radius": 0.005, "end_time": 10.0, "time_step": {"fixed": 0.001},
+        "fluid": {"rest_density": 1000.0, "viscosity": 0.01},
+        "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.6, 0.6, 0.12]}],
+        "porous_bodies": [{"shape": {"box": {"min": [0.15, 0.15, 0.0], "max": [0.45, 0.45, 0.32]}},
+            "porosity": 0.6, "solid_density": 1500.0, "drag": 5.0, "adhesion": 500.0,
+            "adhesion_falloff": 0.5}],
+        "boundaries": [{"tank": {"min": [0.0, 0.0, 0.0], "max": [0.6, 0.6, 0.4], "open_top": true}}]
+    }"#,
+    )
+    .unwrap();
+    warmed_up(&scene)
+}
 
-    // Solver iterations: exactly 1 and exactly 10 iterations (tolerances out of reach).
+/// Solver iterations of `sim`'s current step, exactly `iters` of each (tolerances out of reach), in `g`.
+fn iteration_benches(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    sim: &mut Simulation<3>,
+    n: u64,
+    velocity_name: &str,
+) {
+    let dt = 1e-3;
     sim.update_neighbors();
     sim.update_densities();
     for iters in [1usize, 10] {
@@ -102,12 +115,44 @@ fn benches(c: &mut Criterion) {
         g.bench_function(format!("pressure_solve_{iters}_iterations"), |b| {
             b.iter(|| black_box(sim.solve_pressure(dt)))
         });
-        g.bench_function(format!("viscosity_solve_{iters}_iterations"), |b| {
+        g.bench_function(format!("{velocity_name}_{iters}_iterations"), |b| {
             b.iter(|| black_box(sim.solve_velocities(dt)))
         });
     }
+}
+
+fn seepage_benches(c: &mut Criterion) {
+    let mut sim = capillary_seepage();
+    let n = (sim.fluid().len() + sim.solid().len()) as u64;
+    let mut g = c.benchmark_group(format!(
+        "capillary_seepage_3d_{}_{}",
+        sim.fluid().len(),
+        sim.solid().len()
+    ));
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(n));
+    g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+    iteration_benches(&mut g, &mut sim, n, "coupled_cg");
     g.finish();
 }
 
-criterion_group!(step, benches, porous_benches);
+fn benches(c: &mut Criterion) {
+    let mut sim = block();
+    let n = sim.fluid().len() as u64;
+    let mut g = c.benchmark_group(format!("fluid_block_3d_{n}"));
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(n));
+    g.bench_function("neighbor_search", |b| {
+        b.iter(|| black_box(&mut sim).update_neighbors())
+    });
+    g.bench_function("density", |b| {
+        b.iter(|| black_box(&mut sim).update_densities())
+    });
+    g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+
+    iteration_benches(&mut g, &mut sim, n, "viscosity_solve");
+    g.finish();
+}
+
+criterion_group!(step, benches, porous_benches, seepage_benches);
 criterion_main!(step);

@@ -215,11 +215,17 @@ impl<const D: usize> Grid<D> {
 pub struct NeighborList<const D: usize> {
     offsets: Vec<u32>,
     indices: Vec<u32>,
-    /// `W(x_i − x_j)` per stored pair.
-    w: Vec<Real>,
-    /// `∇_i W(x_i − x_j)` per stored pair.
-    grad_w: Vec<Vector<D>>,
+    /// `W(x_i − x_j)` per stored pair, in single precision (see [`PairReal`]).
+    w: Vec<PairReal>,
+    /// `∇_i W(x_i − x_j)` per stored pair, in single precision.
+    grad_w: Vec<[PairReal; D]>,
 }
+
+/// Storage type of the per-pair kernel caches. The solver iterations stream these arrays once or twice per
+/// iteration and are bound by memory bandwidth, so halving the bytes per pair (4 + 4·D instead of 8 + 8·D) pays
+/// directly (`benches/step.rs`). Every sum is still accumulated in `Real` (f64): a cached value's relative rounding
+/// error is 6e-8, far below every solver tolerance used (≥ 1e-6 on the relative density error).
+pub type PairReal = f32;
 
 impl<const D: usize> NeighborList<D> {
     /// Finds, for every `queries[i]`, the points `data[j]` of `grid` with `|queries[i] − data[j]| < radius`.
@@ -280,12 +286,12 @@ impl<const D: usize> NeighborList<D> {
     ) {
         let n = self.indices.len();
         self.w.resize(n, 0.0);
-        self.grad_w.resize(n, Vector::<D>::zeros());
+        self.grad_w.resize(n, [0.0; D]);
         let offsets = &self.offsets;
         let indices = &self.indices;
         // Split the pair arrays at particle boundaries so each task writes its own contiguous slice.
-        let mut w_rest: &mut [Real] = &mut self.w;
-        let mut g_rest: &mut [Vector<D>] = &mut self.grad_w;
+        let mut w_rest: &mut [PairReal] = &mut self.w;
+        let mut g_rest: &mut [[PairReal; D]] = &mut self.grad_w;
         let mut tasks = Vec::new();
         for (c, chunk) in queries.chunks(QUERY_CHUNK).enumerate() {
             let i0 = c * QUERY_CHUNK;
@@ -302,8 +308,9 @@ impl<const D: usize> NeighborList<D> {
             for i in i0..i1 {
                 for p in offsets[i] as usize..offsets[i + 1] as usize {
                     let x = queries[i] - data[indices[p] as usize];
-                    w[p - base] = kernel.w(&x);
-                    g[p - base] = kernel.grad_w(&x);
+                    w[p - base] = kernel.w(&x) as PairReal;
+                    let gw = kernel.grad_w(&x);
+                    g[p - base] = std::array::from_fn(|d| gw[d] as PairReal);
                 }
             }
         });
@@ -333,7 +340,7 @@ impl<const D: usize> NeighborList<D> {
         let cached = self.w.len() == n;
         let mut w = if cached { vec![0.0; n] } else { Vec::new() };
         let mut grad_w = if cached {
-            vec![Vector::<D>::zeros(); n]
+            vec![[0.0; D]; n]
         } else {
             Vec::new()
         };
@@ -346,7 +353,7 @@ impl<const D: usize> NeighborList<D> {
                 origin[slot] = p as u32;
                 if cached {
                     w[slot] = self.w[p];
-                    grad_w[slot] = -self.grad_w[p];
+                    grad_w[slot] = self.grad_w[p].map(|g| -g);
                 }
             }
         }
@@ -405,21 +412,36 @@ impl<const D: usize> NeighborList<D> {
     /// Cached `W` of pair slot `p` (after [`cache_kernel`](Self::cache_kernel)).
     #[inline]
     pub fn w(&self, p: usize) -> Real {
-        self.w[p]
+        Real::from(self.w[p])
     }
 
     /// Cached `∇_i W` of pair slot `p` (after [`cache_kernel`](Self::cache_kernel)).
     #[inline]
-    pub fn grad_w(&self, p: usize) -> &Vector<D> {
-        &self.grad_w[p]
+    pub fn grad_w(&self, p: usize) -> Vector<D> {
+        let g = &self.grad_w[p];
+        Vector::<D>::from_fn(|d, _| Real::from(g[d]))
+    }
+
+    /// Cached `∇_i W` of pair slot `p` projected on `x = x_i − x_j`: `x (∇W·x)/‖x‖²`, exactly parallel to `x`.
+    /// The kernel's gradient is radial, but its f32 rounding is parallel to `x` only to 6e-8; operators of the form
+    /// `∇W (v·x)` (viscosity, Eq. 18; drag, Eq. 16) are symmetric only with an exactly radial gradient, which the
+    /// conjugate-gradient solve relies on. Zero for coincident points (where `∇W = 0`).
+    #[inline]
+    pub fn radial_grad_w(&self, p: usize, x: &Vector<D>) -> Vector<D> {
+        let r2 = x.norm_squared();
+        if r2 > 0.0 {
+            x * (self.grad_w(p).dot(x) / r2)
+        } else {
+            Vector::<D>::zeros()
+        }
     }
 
     /// Bytes held by the lists and caches (for memory estimates).
     pub fn heap_bytes(&self) -> usize {
         self.offsets.capacity() * 4
             + self.indices.capacity() * 4
-            + self.w.capacity() * 8
-            + self.grad_w.capacity() * std::mem::size_of::<Vector<D>>()
+            + self.w.capacity() * std::mem::size_of::<PairReal>()
+            + self.grad_w.capacity() * std::mem::size_of::<[PairReal; D]>()
     }
 }
 
@@ -567,8 +589,16 @@ mod tests {
         for i in 0..pts.len() {
             for p in list.range(i) {
                 let x = pts[i] - pts[list.index(p)];
-                assert_eq!(list.w(p), k.w(&x));
-                assert_eq!(*list.grad_w(p), k.grad_w(&x));
+                // Stored in f32, rounded to nearest: relative error at most 2⁻²⁴ of each value.
+                let round = |exact: Real| exact.abs() * Real::powi(2.0, -24);
+                assert!((list.w(p) - k.w(&x)).abs() <= round(k.w(&x)));
+                let (g, exact) = (list.grad_w(p), k.grad_w(&x));
+                for d in 0..3 {
+                    assert!(
+                        (g[d] - exact[d]).abs() <= round(exact[d]),
+                        "{g:?} vs {exact:?}"
+                    );
+                }
             }
         }
     }

@@ -339,7 +339,11 @@ impl Study {
                 cases[selected[0]],
                 dir.display()
             );
-            let code = if self.unstable { 3 } else { 0 };
+            let code = if self.unstable || self.runs.iter().any(|r| !r.stable) {
+                3
+            } else {
+                0
+            };
             if let Err(e) = self.tables.close().and(self.recorder.close()) {
                 eprintln!("{}: closing outputs failed: {e:#}", self.name);
                 std::process::exit(1);
@@ -401,6 +405,15 @@ impl Study {
         unit: &str,
     ) {
         self.check(case, check, measured, 0.0, limit, unit, measured <= limit);
+    }
+
+    /// Marks the last simulated run as unstable although the solver did not stop it (a study's own criterion,
+    /// such as energy growth or escaping particles, ended it), in `runs.csv` and for `--case`'s exit code 3.
+    pub fn mark_last_run_unstable(&mut self) {
+        if let Some(r) = self.runs.last_mut() {
+            r.stable = false;
+        }
+        self.write_runs();
     }
 
     /// Records that a case's simulation became unstable (a failed check; the study exits with code 3).

@@ -43,7 +43,8 @@ fn solid_masses_and_volumes_follow_the_sampling_rules() {
             d(a).total_cmp(&d(b))
         })
         .unwrap();
-    assert!((s.density[centre] / (0.7 * 2000.0) - 1.0).abs() < 1e-9);
+    // (The kernel values are cached in f32, rounded to 2⁻²⁴ relative each: the sum is exact to that.)
+    assert!((s.density[centre] / (0.7 * 2000.0) - 1.0).abs() < Real::powi(2.0, -24));
     // No fluid is sampled inside a dry body: the block's points are left out of the fluid block.
     let inside = sim
         .fluid()

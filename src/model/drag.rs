@@ -77,7 +77,7 @@ impl<'a, const D: usize> Drag<'a, D> {
                         factor * drag_viscosity[k] * inputs.fluid_mass[i] * inputs.solid_mass[k]
                             / (inputs.fluid_phase_density[i] * inputs.solid_density[k])
                             / (x.norm_squared() + eps);
-                    neighbors.grad_w(p) * w
+                    neighbors.radial_grad_w(p, &x) * w
                 })
             })
             .collect();

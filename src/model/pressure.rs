@@ -42,6 +42,20 @@
 //! sampled as a random subset of the lattice, see `scene::sampling`). Making `p_k` an unknown with a
 //! row of its own (like the walls) was tried and gave 1.25–1.9 × (the extra constraints over-determine the pore
 //! water).
+//!
+//! **Compression correction limit (our addition, not in the paper).** The source's existing-error part `ρ⁰ − ρ_i` is
+//! bounded below by `−κ ρ⁰` (`PressureSolverSettings::max_correction`, default κ = 0.02): a particle that starts a
+//! step compressed by δ > κ has κ of it removed in this step and the rest over the next ones. Without the bound
+//! the projection removes any compression in one step and gives the particles a velocity of about `δ · 2r / Δt`,
+//! which grows as Δt shrinks and has no physical origin (the incompressible model stores no energy in
+//! compression). Measured in `stability_study`'s overlap case (fluid sampled inside a φ = 0.5 block, δ ≈ 1):
+//! without the bound the first step's kinetic energy is 135 J against the 47 J the scene can supply; κ = 0.2 gives
+//! 61 J at step 2, κ = 0.1 pushes a particle through the floor at step 6, κ = 0.05 throws water over the tank's
+//! rim, κ = 0.02 stays below 2.8 J and κ = 0.01 below 1.5 J. In running flows single particles start a step 1–6 %
+//! compressed now and then (a particle landing on the surface or entering a pore; dam study, 2D), so the bound
+//! does act there too, gently: with κ = 0.02 the quick studies' figures move within their scatter (dam line RMS
+//! 4.05 / 3.35 → 3.87 / 3.52 % of H, water column per-particle RMS 4.81 → 4.93 %, porosity and Darcy figures in
+//! the fourth digit). κ = 0.01 was rejected: the water column's RMS rose to 5.9 % (its initial settling is slower).
 
 use crate::math::{max_deterministic, sum_deterministic, Real, Vector};
 use crate::neighbors::NeighborList;
@@ -253,7 +267,7 @@ fn setup_rows<const D: usize>(
             let mut bound = 0.0;
             for k in list.range(b) {
                 let i = list.index(k);
-                div += fluid.mass[i] * (vb - v[i]).dot(list.grad_w(k));
+                div += fluid.mass[i] * (vb - v[i]).dot(&list.grad_w(k));
                 bound += fluid.mass[i] * list.grad_w(k).norm() * h[i];
             }
             *s = -dt * div;
@@ -307,7 +321,7 @@ fn sweep_rows<const D: usize>(
             }
             let mut ap = 0.0;
             for k in list.range(b) {
-                ap -= fluid.mass[list.index(k)] * accel[list.index(k)].dot(list.grad_w(k));
+                ap -= fluid.mass[list.index(k)] * accel[list.index(k)].dot(&list.grad_w(k));
             }
             ap *= dt2;
             let e = (ap - source[b]) / rho0;
@@ -448,7 +462,7 @@ pub fn solve<const D: usize>(
             for k in fluid.fluid.range(i) {
                 let j = fluid.fluid.index(k);
                 let gw = fluid.fluid.grad_w(k);
-                div += fluid.mass[j] * (v[i] - v[j]).dot(gw);
+                div += fluid.mass[j] * (v[i] - v[j]).dot(&gw);
                 g += gw * fluid.mass[j];
                 g2 += fluid.mass[j] * gw.norm_squared();
             }
@@ -460,13 +474,13 @@ pub fn solve<const D: usize>(
                     let list = set.from_fluid;
                     for k in list.range(i) {
                         let b = list.index(k);
-                        div -= set.velocity(b).dot(list.grad_w(k)) * (rho0 * set.volume[b]);
+                        div -= set.velocity(b).dot(&list.grad_w(k)) * (rho0 * set.volume[b]);
                     }
                 }
             }
             *bg = gb;
             let rho = fluid.density[i];
-            *s = rho0 - (rho + dt * div);
+            *s = (rho0 - rho).max(-settings.max_correction * rho0) - dt * div;
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
         });
     if fluid.solids.eligible.is_some_and(|e| e.iter().any(|&x| x)) {
@@ -516,7 +530,7 @@ pub fn solve<const D: usize>(
                 let mut ap = 0.0;
                 for k in fluid.fluid.range(i) {
                     let j = fluid.fluid.index(k);
-                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(fluid.fluid.grad_w(k));
+                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(&fluid.fluid.grad_w(k));
                 }
                 ap += accel[i].dot(&boundary_grad[i]);
                 ap *= dt2;

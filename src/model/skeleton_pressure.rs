@@ -137,7 +137,7 @@ impl<const D: usize> SkeletonPressure<D> {
             for (p, l) in view.pairs(k) {
                 let grad = view.neighbors.grad_w(p);
                 sum_w += view.volume[l] * view.neighbors.w(p);
-                div += view.volume[l] * (v[k] - v[l]).dot(grad);
+                div += view.volume[l] * (v[k] - v[l]).dot(&grad);
                 g += grad * view.mass[l];
                 vg += grad * view.volume[l];
                 if !view.held[view.elastic_index[l] as usize] {
@@ -177,7 +177,7 @@ impl<const D: usize> SkeletonPressure<D> {
                         .pairs(k)
                         .map(|(q, l)| {
                             let al = accel[view.elastic_index[l] as usize];
-                            view.volume[l] * (accel[e] - al).dot(view.neighbors.grad_w(q))
+                            view.volume[l] * (accel[e] - al).dot(&view.neighbors.grad_w(q))
                         })
                         .sum::<Real>()
                         * dt2

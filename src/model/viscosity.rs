@@ -50,7 +50,7 @@ impl<'a, const D: usize> Viscosity<'a, D> {
                 let w = factor * mass[i] * mass[j]
                     / (density[i] * density[j])
                     / (x.norm_squared() + eps);
-                *g = neighbors.grad_w(p) * w;
+                *g = neighbors.radial_grad_w(p, &x) * w;
             }
         });
         Self {

@@ -163,6 +163,11 @@ pub struct PressureSolverSettings {
     pub max_iterations: usize,
     /// Jacobi relaxation factor ω.
     pub omega: Real,
+    /// Largest compression, as a fraction of the rest density, that one solve removes from a particle's current
+    /// density (default 2 %; see `model::pressure`): a particle that starts a step compressed by more (an overlap
+    /// at the start, an inflow's new particle) is relaxed over several steps instead of being pushed out at
+    /// `δ · 2r / Δt` in one.
+    pub max_correction: Real,
 }
 
 impl Default for PressureSolverSettings {
@@ -172,6 +177,7 @@ impl Default for PressureSolverSettings {
             min_iterations: 2,
             max_iterations: 100,
             omega: 0.5,
+            max_correction: 0.02,
         }
     }
 }

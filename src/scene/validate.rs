@@ -264,6 +264,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         ));
     }
     in_range("pressure_solver.omega", p.omega, 1e-3, 1.0, "in [0.001, 1]")?;
+    in_range(
+        "pressure_solver.max_correction",
+        p.max_correction,
+        1e-4,
+        1e3,
+        "in [0.0001, 1000] (a fraction of the rest density; large values correct any compression at once)",
+    )?;
     let v = &s.velocity_solver;
     in_range(
         "velocity_solver.tolerance",

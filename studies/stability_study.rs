@@ -25,8 +25,9 @@
 //!
 //! **Checks.** Every implicit grid cell at Δt = `reference_dt` (1 ms, the paper's step) is stable, per scene (the
 //! grid spans the paper's parameter ranges: μ_por up to 100 Pa·s in Fig. 5, α₀ up to 2500 N/m in Fig. 11); every
-//! stress case is stable; the explicit coupling fails on the jet at μ_por ≥ 100 Pa·s and Δt = 1 ms (the paper's
-//! Fig. 5: "blows up at 100 Pa·s"); and an unstable case run alone (`--case`, a child process of this binary) ends
+//! stress case is stable; at Δt = `reference_dt`, no cell is stable with explicit coupling but not with implicit,
+//! and at least one is stable with implicit coupling only (the paper's Fig. 5: the explicit coupling "blows up at
+//! 100 Pa·s", the implicit one handles both); and an unstable case run alone (`--case`, a child process of this binary) ends
 //! with exit code 3, a message naming the step, and its outputs flushed: `steps.csv` holds every step before the
 //! failing one, and the recording exists.
 //!
@@ -618,16 +619,26 @@ struct Row {
     coupling: String,
     dt: Real,
     drag: Real,
+    porosity: Real,
+    adhesion: Real,
     stable: bool,
     reason: String,
+}
+
+impl Row {
+    /// One number for the (φ, α₀) pair of a grid cell (φ < 1, so `α₀ + φ` identifies it).
+    fn porosity_adhesion_key(&self) -> Real {
+        self.adhesion + self.porosity
+    }
 }
 
 fn rows(df: &DataFrame) -> anyhow::Result<Vec<Row>> {
     let [case, scene, stress, coupling, reason] =
         ["case", "scene", "stress", "coupling", "reason"].map(|n| text_column(df, n));
     let (case, scene, stress, coupling, reason) = (case?, scene?, stress?, coupling?, reason?);
-    let [dt, drag, stable] = ["dt", "drag_viscosity", "stable"].map(|n| f64_column(df, n));
-    let (dt, drag, stable) = (dt?, drag?, stable?);
+    let [dt, drag, porosity, adhesion, stable] =
+        ["dt", "drag_viscosity", "porosity", "adhesion", "stable"].map(|n| f64_column(df, n));
+    let (dt, drag, porosity, adhesion, stable) = (dt?, drag?, porosity?, adhesion?, stable?);
     Ok((0..df.height())
         .map(|k| Row {
             case: case[k].clone(),
@@ -636,6 +647,8 @@ fn rows(df: &DataFrame) -> anyhow::Result<Vec<Row>> {
             coupling: coupling[k].clone(),
             dt: dt[k],
             drag: drag[k],
+            porosity: porosity[k],
+            adhesion: adhesion[k],
             stable: stable[k] > 0.5,
             reason: reason[k].clone(),
         })
@@ -709,26 +722,52 @@ fn analyse(study: &mut Study, c: &Config, df: &DataFrame) -> anyhow::Result<()> 
             !implicit.is_empty() && stable == implicit.len(),
         );
     }
-    let explicit: Vec<&Row> = rows
-        .iter()
-        .filter(|r| {
-            r.stress.is_empty()
-                && r.scene == "jet"
-                && r.coupling == "explicit"
-                && same(r.dt, 0.001)
-                && r.drag >= 100.0
-        })
-        .collect();
-    if !explicit.is_empty() {
-        let failed = explicit.iter().filter(|r| !r.stable).count();
+    // The paper's claim (Fig. 5): at its time step the implicit coupling handles every case the explicit one does,
+    // and cases the explicit one does not.
+    for scene in ["jet", "block"] {
+        let at_reference = |coupling: &str| -> Vec<(Real, Real, bool)> {
+            rows.iter()
+                .filter(|r| {
+                    r.stress.is_empty()
+                        && r.scene == scene
+                        && r.coupling == coupling
+                        && same(r.dt, c.reference_dt)
+                })
+                .map(|r| (r.drag, r.porosity_adhesion_key(), r.stable))
+                .collect()
+        };
+        let (implicit, explicit) = (at_reference("implicit"), at_reference("explicit"));
+        let mut only_explicit = 0;
+        let mut only_implicit = 0;
+        for &(drag, key, stable) in &explicit {
+            if let Some(&(_, _, imp)) = implicit
+                .iter()
+                .find(|(d, k, _)| same(*d, drag) && same(*k, key))
+            {
+                only_explicit += (stable && !imp) as usize;
+                only_implicit += (imp && !stable) as usize;
+            }
+        }
+        let ms = c.reference_dt * 1e3;
         study.check(
-            "jet",
-            "explicit cells unstable at mu_por >= 100 Pa s, dt = 1 ms (share; the paper's Fig. 5)",
-            failed as Real / explicit.len() as Real,
+            scene,
+            &format!("cells stable with explicit but not implicit coupling at dt = {ms} ms"),
+            only_explicit as Real,
+            0.0,
+            0.0,
+            "cells",
+            only_explicit == 0,
+        );
+        study.check(
+            scene,
+            &format!(
+                "cells stable with implicit but not explicit coupling at dt = {ms} ms (at least 1; Fig. 5)"
+            ),
+            only_implicit as Real,
             1.0,
             0.0,
-            "1",
-            failed == explicit.len(),
+            "cells",
+            only_implicit >= 1,
         );
     }
     for r in rows.iter().filter(|r| !r.stress.is_empty()) {

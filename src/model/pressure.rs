@@ -101,13 +101,8 @@ pub struct PressureWorkspace<const D: usize> {
     diagonal: Vec<Real>,
     accel: Vec<Vector<D>>,
     error: Vec<Real>,
-    /// `m_i p_i/ρ_i²` of the current iterate (what a neighbour's pressure acceleration gathers).
-    mass_p_over_rho2: Vec<Real>,
-    /// `m_i a_i` of the current iterate (what a neighbour's density change gathers).
-    mass_accel: Vec<Vector<D>>,
+    p_over_rho2: Vec<Real>,
     boundary_grad: Vec<Vector<D>>,
-    /// `g_i = Σ_j m_j ∇W_ij + Σ_b ρ⁰ V_b ∇W_ib`, fixed over the solve.
-    total_grad: Vec<Vector<D>>,
     walls: SampleRows,
     /// `h_i = Σ_b (V_b/ρ⁰) ‖∇W_ib‖` over the walls per fluid particle, for the wall rows' diagonal bound.
     sample_gradient_norm: Vec<Real>,
@@ -174,42 +169,40 @@ impl<const D: usize> FluidView<'_, D> {
         gb
     }
 
-    /// `g_i = Σ_j m_j ∇W_ij + Σ_b ρ⁰ V_b ∇W_ib` of fluid particle `i` (constant over a solve).
-    fn total_gradient(&self, i: usize) -> Vector<D> {
-        let mut g = self.static_gradient(i);
-        for k in self.fluid.range(i) {
-            g += self.fluid.grad_w(k) * self.mass[self.fluid.index(k)];
-        }
-        g
-    }
-
-    /// The fluid's pressure accelerations for fluid pressures `p` and sample pressures `wall_p`, `solid_p`:
-    /// `a_i = −Σ_j m_j (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − Σ_b m_b (p_i/ρ_i² + p_b/ρ⁰²) ∇W_ib`, evaluated as
-    /// `−(p_i/ρ_i²) g_i − Σ_j (m_j p_j/ρ_j²) ∇W_ij − Σ_b (V_b p_b/ρ⁰) ∇W_ib` with `g_i` = `total_grad[i]`, so that
-    /// a pair gathers one value of its neighbour (`mass_p_over_rho2`, filled here) instead of two. With
-    /// `mass_accel`, also writes `m_i a_i` (what the density change of the neighbours gathers).
-    #[allow(clippy::too_many_arguments)] // the three pressure sets, the fixed gradient and two outputs
+    /// [`accelerations`](Self::accelerations) for fluid pressures `p`, filling the scratch buffer `p_over_rho2`.
     fn accelerations_of(
         &self,
         p: &[Real],
         wall_p: &[Real],
         solid_p: &[Real],
-        total_grad: &[Vector<D>],
-        mass_p_over_rho2: &mut [Real],
+        boundary_grad: &[Vector<D>],
+        p_over_rho2: &mut [Real],
         out: &mut [Vector<D>],
-        mass_accel: Option<&mut [Vector<D>]>,
     ) {
-        mass_p_over_rho2
+        p_over_rho2
             .par_iter_mut()
             .enumerate()
-            .for_each(|(i, q)| *q = self.mass[i] * p[i] / (self.density[i] * self.density[i]));
+            .for_each(|(i, q)| *q = p[i] / (self.density[i] * self.density[i]));
+        self.accelerations(p_over_rho2, wall_p, solid_p, boundary_grad, out);
+    }
+
+    /// Pressure accelerations of the fluid for `p_over_rho2 = p/ρ²` (fluid) and sample pressures `wall_p`,
+    /// `solid_p`, with `boundary_grad_i = Σ_b ρ⁰ V_b ∇W_ib` over both sample sets precomputed for the step.
+    fn accelerations(
+        &self,
+        p_over_rho2: &[Real],
+        wall_p: &[Real],
+        solid_p: &[Real],
+        boundary_grad: &[Vector<D>],
+        out: &mut [Vector<D>],
+    ) {
         let inv_rho0 = 1.0 / self.rest_density;
-        let mq = &*mass_p_over_rho2;
-        let accel = |i: usize| {
-            let qi = mq[i] / self.mass[i];
-            let mut acc = total_grad[i] * (-qi);
+        out.par_iter_mut().enumerate().for_each(|(i, a)| {
+            let pi = p_over_rho2[i];
+            let mut acc = boundary_grad[i] * (-pi);
             for k in self.fluid.range(i) {
-                acc -= self.fluid.grad_w(k) * mq[self.fluid.index(k)];
+                let j = self.fluid.index(k);
+                acc -= self.fluid.grad_w(k) * (self.mass[j] * (pi + p_over_rho2[j]));
             }
             for (set, pressure) in [(&self.walls, wall_p), (&self.solids, solid_p)] {
                 let list = set.from_fluid;
@@ -222,22 +215,8 @@ impl<const D: usize> FluidView<'_, D> {
                     }
                 }
             }
-            acc
-        };
-        match mass_accel {
-            Some(ma) => out
-                .par_iter_mut()
-                .zip(ma.par_iter_mut())
-                .enumerate()
-                .for_each(|(i, (a, m))| {
-                    *a = accel(i);
-                    *m = *a * self.mass[i];
-                }),
-            None => out
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(i, a)| *a = accel(i)),
-        }
+            *a = acc;
+        });
     }
 }
 
@@ -250,12 +229,12 @@ pub fn pressure_accelerations<const D: usize>(
     solid_p: &[Real],
     out: &mut [Vector<D>],
 ) {
-    let total_grad: Vec<Vector<D>> = (0..p.len())
+    let boundary_grad: Vec<Vector<D>> = (0..p.len())
         .into_par_iter()
-        .map(|i| fluid.total_gradient(i))
+        .map(|i| fluid.static_gradient(i))
         .collect();
-    let mut scratch = vec![0.0; p.len()];
-    fluid.accelerations_of(p, wall_p, solid_p, &total_grad, &mut scratch, out, None);
+    let mut p_over_rho2 = vec![0.0; p.len()];
+    fluid.accelerations_of(p, wall_p, solid_p, &boundary_grad, &mut p_over_rho2, out);
 }
 
 /// Sources, diagonal bounds and eligibility of the rows of one sample set (see [`solve`]).
@@ -464,10 +443,8 @@ pub fn solve<const D: usize>(
     work.diagonal.resize(n, 0.0);
     work.accel.resize(n, Vector::<D>::zeros());
     work.error.resize(n, 0.0);
-    work.mass_p_over_rho2.resize(n, 0.0);
-    work.mass_accel.resize(n, Vector::<D>::zeros());
+    work.p_over_rho2.resize(n, 0.0);
     work.boundary_grad.resize(n, Vector::<D>::zeros());
-    work.total_grad.resize(n, Vector::<D>::zeros());
     let dt2 = dt * dt;
     let v = fluid.velocity;
 
@@ -476,13 +453,9 @@ pub fn solve<const D: usize>(
     work.source
         .par_iter_mut()
         .zip(work.diagonal.par_iter_mut())
-        .zip(
-            work.boundary_grad
-                .par_iter_mut()
-                .zip(work.total_grad.par_iter_mut()),
-        )
+        .zip(work.boundary_grad.par_iter_mut())
         .enumerate()
-        .for_each(|(i, ((s, a_ii), (bg, tg)))| {
+        .for_each(|(i, ((s, a_ii), bg))| {
             let mut div = 0.0;
             let mut g = Vector::<D>::zeros();
             let mut g2 = 0.0;
@@ -506,7 +479,6 @@ pub fn solve<const D: usize>(
                 }
             }
             *bg = gb;
-            *tg = g + gb;
             let rho = fluid.density[i];
             *s = (rho0 - rho).max(-settings.max_correction * rho0) - dt * div;
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
@@ -545,22 +517,22 @@ pub fn solve<const D: usize>(
             p,
             wall_p,
             solid_p,
-            &work.total_grad,
-            &mut work.mass_p_over_rho2,
+            &work.boundary_grad,
+            &mut work.p_over_rho2,
             &mut work.accel,
-            Some(&mut work.mass_accel),
         );
-        let (accel, mass_accel) = (&work.accel, &work.mass_accel);
-        let (source, diagonal, total_grad) = (&work.source, &work.diagonal, &work.total_grad);
+        let accel = &work.accel;
+        let (source, diagonal, boundary_grad) = (&work.source, &work.diagonal, &work.boundary_grad);
         p.par_iter_mut()
             .zip(work.error.par_iter_mut())
             .enumerate()
             .for_each(|(i, (pi, err))| {
-                // Σ_j m_j (a_i − a_j)·∇W_ij + a_i·Σ_b ρ⁰ V_b ∇W_ib = a_i·g_i − Σ_j (m_j a_j)·∇W_ij.
-                let mut ap = accel[i].dot(&total_grad[i]);
+                let mut ap = 0.0;
                 for k in fluid.fluid.range(i) {
-                    ap -= mass_accel[fluid.fluid.index(k)].dot(&fluid.fluid.grad_w(k));
+                    let j = fluid.fluid.index(k);
+                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(&fluid.fluid.grad_w(k));
                 }
+                ap += accel[i].dot(&boundary_grad[i]);
                 ap *= dt2;
                 // Predicted relative density error with the current pressures; rarefaction with p = 0 is no error.
                 let e = (ap - source[i]) / rho0;
@@ -604,10 +576,9 @@ pub fn solve<const D: usize>(
         p,
         wall_p,
         solid_p,
-        &work.total_grad,
-        &mut work.mass_p_over_rho2,
+        &work.boundary_grad,
+        &mut work.p_over_rho2,
         accel_out,
-        None,
     );
     stats
 }

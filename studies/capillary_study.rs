@@ -143,10 +143,6 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
     let (b0, b1) = block(c);
     let length = b1 + c.pool_width;
     Scene {
-        dim: 2,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time: c.max_time,
         time_step: TimeStep::Fixed(1e-3),
         fluid: FluidMaterial {
             rest_density: RHO_F,
@@ -157,7 +153,6 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
             max_iterations: 200,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
         fluid_blocks: vec![
             FluidBlock {
                 min: vec![0.0, 0.0],
@@ -191,11 +186,7 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
                 1500.0,
             )
         }],
-        coupling: Default::default(),
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(2, c.particle_radius, c.max_time)
     }
 }
 

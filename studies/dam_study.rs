@@ -243,10 +243,6 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
     let z = if d == 3 { c.depth } else { 0.0 };
     let inflow_width = (0.3 * c.reservoir_length).max(4.0 * c.particle_radius);
     Scene {
-        dim: d,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time: c.max_time,
         time_step: TimeStep::Cfl {
             number: c.cfl,
             min_dt: 1e-5,
@@ -293,7 +289,6 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
                 c.solid_density,
             )
         }],
-        coupling: Default::default(),
         inflows: vec![Inflow {
             min: point(d, x0, 0.0, 0.0),
             max: point(d, x0 + inflow_width, top, z),
@@ -303,8 +298,7 @@ fn scene(c: &Config, porous_viscosity: Real) -> Scene {
             min: point(d, dam.toe + 0.5 * c.tail_length, -c.dam_height, 0.0),
             max: point(d, x1 + c.dam_height, top + c.dam_height, z),
         }],
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(d, c.particle_radius, c.max_time)
     }
 }
 

@@ -145,10 +145,6 @@ fn scene(c: &Config, porosity: Real) -> Scene {
     let mut tank_max = vec![c.block_width; d];
     tank_max[d - 1] = fluid_max[d - 1] + 0.5 * c.block_height;
     Scene {
-        dim: d,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time: c.soak_time,
         time_step: TimeStep::Cfl {
             number: c.cfl,
             min_dt: 1e-6,
@@ -163,7 +159,6 @@ fn scene(c: &Config, porosity: Real) -> Scene {
             max_iterations: 500,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
         fluid_blocks: vec![FluidBlock {
             min: fluid_min,
             max: fluid_max,
@@ -187,11 +182,7 @@ fn scene(c: &Config, porosity: Real) -> Scene {
                 c.solid_density,
             )
         }],
-        coupling: Default::default(),
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(d, c.particle_radius, c.soak_time)
     }
 }
 

@@ -177,10 +177,6 @@ fn point(dim: usize, horizontal: Real, vertical: Real) -> Vec<Real> {
 
 fn base_scene(c: &Config, dt: Real, end_time: Real) -> Scene {
     Scene {
-        dim: c.dim,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time,
         time_step: TimeStep::Fixed(dt),
         fluid: FluidMaterial {
             rest_density: 1000.0,
@@ -195,14 +191,8 @@ fn base_scene(c: &Config, dt: Real, end_time: Real) -> Scene {
             tolerance: c.cg_tolerance,
             ..Default::default()
         },
-        fluid_blocks: Vec::new(),
-        boundaries: Vec::new(),
-        porous_bodies: Vec::new(),
         coupling: Coupling::Implicit,
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(c.dim, c.particle_radius, end_time)
     }
 }
 

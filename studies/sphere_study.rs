@@ -196,10 +196,6 @@ fn scene(c: &Config) -> Scene {
     let top = c.water_depth + 2.0 * c.spheres.iter().map(|s| s.radius).fold(0.0, Real::max) + 0.2;
     let corner = |x: Real, y: Real, z: Real| if d == 2 { vec![x, z] } else { vec![x, y, z] };
     Scene {
-        dim: d,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time: c.end_time,
         time_step: TimeStep::Cfl {
             number: 0.4,
             min_dt: 1e-5,
@@ -214,7 +210,6 @@ fn scene(c: &Config) -> Scene {
             max_iterations: 200,
             ..Default::default()
         },
-        velocity_solver: Default::default(),
         fluid_blocks: vec![FluidBlock {
             min: corner(0.0, 0.0, 0.0),
             max: corner(c.tank_length, c.tank_width, c.water_depth),
@@ -244,11 +239,7 @@ fn scene(c: &Config) -> Scene {
                 )
             })
             .collect(),
-        coupling: Default::default(),
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(d, c.particle_radius, c.end_time)
     }
 }
 

@@ -333,10 +333,6 @@ fn point(x: Real, y: Real) -> Vec<Real> {
 
 fn base_scene(c: &Config, cell: &Cell, radius: Real, end_time: Real) -> Scene {
     Scene {
-        dim: 2,
-        particle_radius: radius,
-        gravity: None,
-        end_time,
         time_step: TimeStep::Fixed(cell.dt),
         fluid: FluidMaterial {
             rest_density: RHO_F,
@@ -351,14 +347,8 @@ fn base_scene(c: &Config, cell: &Cell, radius: Real, end_time: Real) -> Scene {
             tolerance: c.cg_tolerance,
             ..Default::default()
         },
-        fluid_blocks: Vec::new(),
-        boundaries: Vec::new(),
-        porous_bodies: Vec::new(),
         coupling: cell.coupling,
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(2, radius, end_time)
     }
 }
 

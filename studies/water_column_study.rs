@@ -141,10 +141,6 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
     tank_max[0] = tank_length;
     tank_max[d - 1] = 1.5 * c.column_height;
     Scene {
-        dim: d,
-        particle_radius: c.particle_radius,
-        gravity: None,
-        end_time,
         time_step: TimeStep::Cfl {
             number: c.cfl,
             min_dt: 1e-6,
@@ -174,12 +170,7 @@ fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, toleran
             max: tank_max,
             open_top: true,
         })],
-        porous_bodies: Vec::new(),
-        coupling: Default::default(),
-        inflows: Vec::new(),
-        drains: Vec::new(),
-        stability: Default::default(),
-        output: Default::default(),
+        ..Scene::new(d, c.particle_radius, end_time)
     }
 }
 

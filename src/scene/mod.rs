@@ -510,6 +510,31 @@ impl Default for OutputSettings {
 }
 
 impl Scene {
+    /// A scene of `dim` dimensions at `particle_radius` that runs to `end_time`, every other field at the default
+    /// a JSON scene gets when it leaves the field out (gravity along the last axis, default solver settings, no
+    /// fluid, walls or bodies yet). Fill in the rest with struct update syntax: `Scene { fluid_blocks, ..Scene::new(2,
+    /// 0.005, 1.0) }`.
+    pub fn new(dim: usize, particle_radius: Real, end_time: Real) -> Self {
+        Self {
+            dim,
+            particle_radius,
+            gravity: None,
+            end_time,
+            time_step: Default::default(),
+            fluid: Default::default(),
+            pressure_solver: Default::default(),
+            velocity_solver: Default::default(),
+            fluid_blocks: Vec::new(),
+            boundaries: Vec::new(),
+            porous_bodies: Vec::new(),
+            coupling: Default::default(),
+            inflows: Vec::new(),
+            drains: Vec::new(),
+            stability: Default::default(),
+            output: Default::default(),
+        }
+    }
+
     /// Parses a scene from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, SceneError> {
         let scene: Scene = serde_json::from_str(text)?;

@@ -12,8 +12,8 @@
 //! unless the case changes it): `noise` (the block scene with every fluid velocity component perturbed uniformly
 //! in ±`noise_speed`), `overlap` (the block scene with the pools' water also sampled inside the block: the fluid
 //! starts overlapping the solid, its pores overfilled ≈ 1/φ times), `drop` (a rigid porous disc dropped from
-//! `drop_height` above the water onto a saturated porous floor under a shallow layer of water; it lands on the floor
-//! by contact), `mu1000` (μ_por = 1000 Pa·s), `phi0.05` and `phi0.95`, the last three on both scenes.
+//! `drop_height` above the water onto a saturated porous floor under a shallow layer of water; moving bodies meet
+//! box-shaped fixed bodies by contact), `mu1000` (μ_por = 1000 Pa·s), `phi0.05` and `phi0.95`, the last three on both scenes.
 //!
 //! **Verdict of a run.** Unstable if the solver stopped it (NaN, runaway speed: `SimError`), if a fluid particle
 //! escaped (more than 2r outside the tank; above an open top by more than the tank's height), or if the kinetic

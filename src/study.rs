@@ -407,6 +407,23 @@ impl Study {
         self.check(case, check, measured, 0.0, limit, unit, measured <= limit);
     }
 
+    /// Records the outcome of a study's analysis step (reading back and evaluating its tables): nothing if it
+    /// succeeded, else the error on stderr and a failed check `"<what> analysed"` in case `analysis`.
+    pub fn check_analysis(&mut self, what: &str, result: anyhow::Result<()>) {
+        if let Err(e) = result {
+            eprintln!("{}: analysis failed: {e:#}", self.name);
+            self.check(
+                "analysis",
+                &format!("{what} analysed"),
+                0.0,
+                1.0,
+                0.0,
+                "bool",
+                false,
+            );
+        }
+    }
+
     /// Marks the last simulated run as unstable although the solver did not stop it (a study's own criterion,
     /// such as energy growth or escaping particles, ended it), in `runs.csv` and for `--case`'s exit code 3.
     pub fn mark_last_run_unstable(&mut self) {

@@ -860,17 +860,6 @@ fn main() {
             check_unstable_exit(&mut study, &rows(&df)?)
         }
     });
-    if let Err(e) = result {
-        eprintln!("{STUDY}: analysis failed: {e:#}");
-        study.check(
-            "analysis",
-            "stability table analysed",
-            0.0,
-            1.0,
-            0.0,
-            "bool",
-            false,
-        );
-    }
+    study.check_analysis("stability table", result);
     study.finish();
 }

@@ -597,17 +597,7 @@ fn main() {
         );
         case_frame(case, &names[k], &outcome)
     });
-    if let Err(e) = analyse(&mut study, &config, df) {
-        eprintln!("{STUDY}: analysis failed: {e:#}");
-        study.check(
-            "analysis",
-            "tradeoff table analysed",
-            0.0,
-            1.0,
-            0.0,
-            "bool",
-            false,
-        );
-    }
+    let result = analyse(&mut study, &config, df);
+    study.check_analysis("tradeoff table", result);
     study.finish();
 }

@@ -2,8 +2,8 @@
 //!
 //! A fixed porous block (`porosity`, `block_width` × `block_height`, drag `porous_viscosity`) stands on the floor of
 //! a 2D tank between two pools of depth `water_level`, and starts dry. For each adhesion `α₀` of `adhesions` and
-//! fall-off `β_cap` of `falloffs` (α₀ = 0 once) the run goes on until the wet height changed by less than
-//! `settle_spacings` (0.25) particle spacings over the last second (or `max_time`). Measured in the block's interior (2H away from its sides), per
+//! fall-off `β_cap` of `falloffs` (α₀ = 0 once) the run goes on until the wet and the saturated height both
+//! changed by less than `settle_spacings` (0.25) particle spacings over the last second (or `max_time`). Measured in the block's interior (2H away from its sides), per
 //! lattice row of solid particles: the **wet height** (going up from the floor, where the rows' mean saturation,
 //! Eq. 12, first falls to 0.1, interpolated between row centres), the **saturated height** (the same for 0.9) and
 //! the **outer water level** (mean top fluid particle plus r over the pools, 2H away from the block and the walls).
@@ -16,7 +16,8 @@
 //! slope within ±50 % of `Z*/α₀`; for each α₀ > 0 the final wet height does not depend on β_cap (within 10 %) and
 //! the saturated height is higher for the smaller β_cap. Writes `rise.csv`
 //! (`adhesion,falloff,water_level,wet_height,saturated_height,predicted_rise`) and the report; the recording logs the
-//! wet and saturated heights over time (`front/wet_height`, `front/saturated_height`).
+//! wet and saturated heights over time (`front/wet_height`, `front/saturated_height`), also written as `front.csv`
+//! (`adhesion,falloff,time,wet_height,saturated_height,water_level`, one row per sample).
 
 use polars::prelude::Column;
 use porous_sph::kernel::CubicSpline;
@@ -62,8 +63,9 @@ struct Config {
     viscosity: Real,
     /// Simulated seconds after which a run stops even if the front still moves.
     max_time: Real,
-    /// A run ends when the wet height moved less than this many particle spacings in the last second (the issue
-    /// asks for at most 1; a quarter lets the slow final creep finish).
+    /// A run ends when the wet and the saturated height both moved less than this many particle spacings in the
+    /// last second (the issue asks for the wet height to move at most 1; a quarter lets the slow final creep
+    /// finish, and the saturated zone fills in from below for seconds after the wet front has stopped).
     settle_spacings: Real,
     /// Simulated seconds between samples of the front.
     sample_interval: Real,
@@ -246,7 +248,7 @@ fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
     (top(0.1), top(0.9), level)
 }
 
-/// Samples the front, logs it, and stops the run once the wet height moved less than one spacing in a second.
+/// Samples the front, logs it, and stops the run once the wet and saturated heights settle (`settle_spacings`).
 struct FrontProbe<'a> {
     config: &'a Config,
     next: Real,
@@ -264,9 +266,9 @@ impl Observer<2> for FrontProbe<'_> {
         self.history.push((stats.time, wet, saturated, level));
         let window = (1.0 / self.config.sample_interval).round() as usize;
         if self.history.len() > window && stats.time > 1.0 {
-            let then = self.history[self.history.len() - 1 - window].1;
-            let spacing = 2.0 * self.config.particle_radius;
-            if (wet - then).abs() < self.config.settle_spacings * spacing {
+            let then = self.history[self.history.len() - 1 - window];
+            let moved = (wet - then.1).abs().max((saturated - then.2).abs());
+            if moved < self.config.settle_spacings * 2.0 * self.config.particle_radius {
                 self.stop.store(true, Ordering::Relaxed);
             }
         }
@@ -275,6 +277,8 @@ impl Observer<2> for FrontProbe<'_> {
 }
 
 struct Rise {
+    /// The sampled front: (time, wet height, saturated height, outer level).
+    history: Vec<(Real, Real, Real, Real)>,
     adhesion: Real,
     falloff: Real,
     level: Real,
@@ -307,6 +311,7 @@ fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Opt
     println!("capillary_study: case {case}: wet {wet:.4} m, saturated {saturated:.4} m, level {level:.4} m at {t:.2} s");
     let predicted = adhesion * rise_per_adhesion(c);
     Some(Rise {
+        history: probe.history,
         adhesion,
         falloff,
         level,
@@ -458,6 +463,23 @@ fn main() {
             Column::new("wet_height".into(), col(|r| r.wet)),
             Column::new("saturated_height".into(), col(|r| r.saturated)),
             Column::new("predicted_rise".into(), col(|r| r.predicted)),
+        ],
+    );
+    let rows = |f: &dyn Fn(&Rise, &(Real, Real, Real, Real)) -> Real| {
+        rises
+            .iter()
+            .flat_map(|r| r.history.iter().map(move |h| f(r, h)))
+            .collect::<Vec<Real>>()
+    };
+    study.write_table(
+        "front.csv",
+        vec![
+            Column::new("adhesion".into(), rows(&|r, _| r.adhesion)),
+            Column::new("falloff".into(), rows(&|r, _| r.falloff)),
+            Column::new("time".into(), rows(&|_, h| h.0)),
+            Column::new("wet_height".into(), rows(&|_, h| h.1)),
+            Column::new("saturated_height".into(), rows(&|_, h| h.2)),
+            Column::new("water_level".into(), rows(&|_, h| h.3)),
         ],
     );
     study.finish();

@@ -192,6 +192,9 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
     }
 }
 
+/// One sample of the front: (time, wet height, saturated height, outer water level).
+type FrontSample = (Real, Real, Real, Real);
+
 /// The front now: (wet height, saturated height, outer water level).
 fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
     let (b0, b1) = block(c);
@@ -252,7 +255,7 @@ fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
 struct FrontProbe<'a> {
     config: &'a Config,
     next: Real,
-    history: Vec<(Real, Real, Real, Real)>,
+    history: Vec<FrontSample>,
     stop: &'a AtomicBool,
 }
 
@@ -278,7 +281,7 @@ impl Observer<2> for FrontProbe<'_> {
 
 struct Rise {
     /// The sampled front: (time, wet height, saturated height, outer level).
-    history: Vec<(Real, Real, Real, Real)>,
+    history: Vec<FrontSample>,
     adhesion: Real,
     falloff: Real,
     level: Real,
@@ -465,7 +468,7 @@ fn main() {
             Column::new("predicted_rise".into(), col(|r| r.predicted)),
         ],
     );
-    let rows = |f: &dyn Fn(&Rise, &(Real, Real, Real, Real)) -> Real| {
+    let rows = |f: &dyn Fn(&Rise, &FrontSample) -> Real| {
         rises
             .iter()
             .flat_map(|r| r.history.iter().map(move |h| f(r, h)))

@@ -422,6 +422,30 @@ impl<const D: usize> NeighborList<D> {
         Vector::<D>::from_fn(|d, _| Real::from(g[d]))
     }
 
+    /// `(j, W_ij)` for every neighbour `j` of query point `i`, in slot order (after
+    /// [`cache_kernel`](Self::cache_kernel)); like [`gradients`](Self::gradients), without bounds checks per slot.
+    #[inline]
+    pub fn kernels(&self, i: usize) -> impl Iterator<Item = (usize, Real)> + '_ {
+        let slots = self.range(i);
+        self.indices[slots.clone()]
+            .iter()
+            .zip(&self.w[slots])
+            .map(|(&j, &w)| (j as usize, Real::from(w)))
+    }
+
+    /// `(j, ∇_i W_ij)` for every neighbour `j` of query point `i`, in slot order (after
+    /// [`cache_kernel`](Self::cache_kernel)). Walks the two slices of `i`'s slots together, so the solver's
+    /// innermost loops carry no bounds checks on them (the same values as [`index`](Self::index) and
+    /// [`grad_w`](Self::grad_w) slot by slot).
+    #[inline]
+    pub fn gradients(&self, i: usize) -> impl Iterator<Item = (usize, Vector<D>)> + '_ {
+        let slots = self.range(i);
+        self.indices[slots.clone()]
+            .iter()
+            .zip(&self.grad_w[slots])
+            .map(|(&j, g)| (j as usize, Vector::<D>::from_fn(|d, _| Real::from(g[d]))))
+    }
+
     /// Cached `∇_i W` of pair slot `p` projected on `x = x_i − x_j`: `x (∇W·x)/‖x‖²`, exactly parallel to `x`.
     /// The kernel's gradient is radial, but its f32 rounding is parallel to `x` only to 6e-8; operators of the form
     /// `∇W (v·x)` (viscosity, Eq. 18; drag, Eq. 16) are symmetric only with an exactly radial gradient, which the

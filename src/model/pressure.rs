@@ -162,8 +162,8 @@ impl<const D: usize> FluidView<'_, D> {
         let mut gb = Vector::<D>::zeros();
         for set in [&self.walls, &self.solids] {
             let list = set.from_fluid;
-            for k in list.range(i) {
-                gb += list.grad_w(k) * (self.rest_density * set.volume[list.index(k)]);
+            for (b, grad) in list.gradients(i) {
+                gb += grad * (self.rest_density * set.volume[b]);
             }
         }
         gb
@@ -200,18 +200,16 @@ impl<const D: usize> FluidView<'_, D> {
         out.par_iter_mut().enumerate().for_each(|(i, a)| {
             let pi = p_over_rho2[i];
             let mut acc = boundary_grad[i] * (-pi);
-            for k in self.fluid.range(i) {
-                let j = self.fluid.index(k);
-                acc -= self.fluid.grad_w(k) * (self.mass[j] * (pi + p_over_rho2[j]));
+            for (j, grad) in self.fluid.gradients(i) {
+                acc -= grad * (self.mass[j] * (pi + p_over_rho2[j]));
             }
             for (set, pressure) in [(&self.walls, wall_p), (&self.solids, solid_p)] {
                 let list = set.from_fluid;
-                for k in list.range(i) {
-                    let b = list.index(k);
+                for (b, grad) in list.gradients(i) {
                     let pb = pressure[b];
                     if pb > 0.0 {
                         // m_b p_b / ρ⁰² with m_b = ρ⁰ V_b.
-                        acc -= list.grad_w(k) * (set.volume[b] * pb * inv_rho0);
+                        acc -= grad * (set.volume[b] * pb * inv_rho0);
                     }
                 }
             }
@@ -320,8 +318,8 @@ fn sweep_rows<const D: usize>(
                 return;
             }
             let mut ap = 0.0;
-            for k in list.range(b) {
-                ap -= fluid.mass[list.index(k)] * accel[list.index(k)].dot(&list.grad_w(k));
+            for (i, grad) in list.gradients(b) {
+                ap -= fluid.mass[i] * accel[i].dot(&grad);
             }
             ap *= dt2;
             let e = (ap - source[b]) / rho0;
@@ -347,9 +345,8 @@ fn interpolate_pore_pressure<const D: usize>(
             return;
         }
         let (mut num, mut den) = (0.0, 0.0);
-        for q in list.range(k) {
-            let i = list.index(q);
-            let w = fluid.mass[i] / fluid.density[i] * list.w(q);
+        for (i, w_ki) in list.kernels(k) {
+            let w = fluid.mass[i] / fluid.density[i] * w_ki;
             num += w * p[i];
             den += w;
         }
@@ -459,9 +456,7 @@ pub fn solve<const D: usize>(
             let mut div = 0.0;
             let mut g = Vector::<D>::zeros();
             let mut g2 = 0.0;
-            for k in fluid.fluid.range(i) {
-                let j = fluid.fluid.index(k);
-                let gw = fluid.fluid.grad_w(k);
+            for (j, gw) in fluid.fluid.gradients(i) {
                 div += fluid.mass[j] * (v[i] - v[j]).dot(&gw);
                 g += gw * fluid.mass[j];
                 g2 += fluid.mass[j] * gw.norm_squared();
@@ -528,9 +523,8 @@ pub fn solve<const D: usize>(
             .enumerate()
             .for_each(|(i, (pi, err))| {
                 let mut ap = 0.0;
-                for k in fluid.fluid.range(i) {
-                    let j = fluid.fluid.index(k);
-                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(&fluid.fluid.grad_w(k));
+                for (j, grad) in fluid.fluid.gradients(i) {
+                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(&grad);
                 }
                 ap += accel[i].dot(&boundary_grad[i]);
                 ap *= dt2;

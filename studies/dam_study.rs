@@ -9,8 +9,12 @@
 //!
 //! **Steady state** is detected, not assumed: every `steady_window` seconds the study averages the outflow (the
 //! rate the drain receives water), the seepage discharge through a vertical section in the middle of the dam's core
-//! and the phreatic line; the run is steady when all three changed by less than `steady_tolerance` since the
-//! previous window (the rates relative to themselves, the line as RMS over the core relative to `dam_height`).
+//! and the phreatic line; the run is steady when the outflow and the line (the two measures) changed by
+//! less than `steady_tolerance` since the previous window (the outflow relative to itself, the line as RMS over the
+//! core relative to `dam_height`). The core discharge is reported in `windows.csv` but not part of the test: it
+//! counts the few particles crossing one section and scatters by 2–7 % between 4-s windows at the quick resolution
+//! long after the outflow and the line have settled (which made the quick run's length a matter of luck, 20 to
+//! 48 s simulated).
 //! The run stops there (or fails the check at `max_time`).
 //!
 //! **Phreatic line**: for each x bin of width 2r across the dam, the height where the solid saturation (Eq. 12,
@@ -572,7 +576,7 @@ impl<'a> DamProbe<'a> {
         let line_change = self.windows.last().map_or(Real::INFINITY, |prev| {
             core_rms(&self.geometry.core_bins(), &line, &prev.line) / self.geometry.dam.height
         });
-        let previous = self.windows.last().map(|w| (w.discharge, w.drained_rate));
+        let previous = self.windows.last().map(|w| w.drained_rate);
         self.windows.push(Window {
             end: sim_time,
             discharge,
@@ -585,9 +589,8 @@ impl<'a> DamProbe<'a> {
         });
         let steady_rate =
             |now: Real, before: Real| now > 0.0 && (now - before).abs() <= self.tolerance * now;
-        let rates_steady = previous
-            .is_some_and(|(q, out)| steady_rate(discharge, q) && steady_rate(drained_rate, out));
-        if rates_steady && line_change <= self.tolerance && self.steady_at.is_none() {
+        let outflow_steady = previous.is_some_and(|out| steady_rate(drained_rate, out));
+        if outflow_steady && line_change <= self.tolerance && self.steady_at.is_none() {
             self.steady_at = Some(sim_time);
             self.stop.store(true, Ordering::Relaxed);
         }

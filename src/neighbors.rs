@@ -446,17 +446,19 @@ impl<const D: usize> NeighborList<D> {
             .map(|(&j, g)| (j as usize, Vector::<D>::from_fn(|d, _| Real::from(g[d]))))
     }
 
-    /// Cached `∇_i W` of pair slot `p` projected on `x = x_i − x_j`: `x (∇W·x)/‖x‖²`, exactly parallel to `x`.
-    /// The kernel's gradient is radial, but its f32 rounding is parallel to `x` only to 6e-8; operators of the form
-    /// `∇W (v·x)` (viscosity, Eq. 18; drag, Eq. 16) are symmetric only with an exactly radial gradient, which the
-    /// conjugate-gradient solve relies on. Zero for coincident points (where `∇W = 0`).
+    /// The factor `c = ∇W·x/‖x‖²` of the cached `∇_i W` of pair slot `p` projected on `x = x_i − x_j`: `c x` is
+    /// exactly parallel to `x` (0 for coincident points, where `∇W = 0`). The kernel's gradient is radial, but its
+    /// f32 rounding is parallel to `x` only to 6e-8; operators of the form `∇W (v·x)` (viscosity, Eq. 18; drag,
+    /// Eq. 16) are symmetric only with an exactly radial gradient, which the conjugate-gradient solve relies on, and
+    /// they store this one scalar per pair instead of the vector. `c` is the same in every bit for the pair's two
+    /// orders (`∇W_ji = −∇W_ij` and `x_ji = −x_ij` exactly).
     #[inline]
-    pub fn radial_grad_w(&self, p: usize, x: &Vector<D>) -> Vector<D> {
+    pub fn radial_grad_factor(&self, p: usize, x: &Vector<D>) -> Real {
         let r2 = x.norm_squared();
         if r2 > 0.0 {
-            x * (self.grad_w(p).dot(x) / r2)
+            self.grad_w(p).dot(x) / r2
         } else {
-            Vector::<D>::zeros()
+            0.0
         }
     }
 

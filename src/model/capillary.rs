@@ -49,6 +49,8 @@ pub struct Capillary<'a, const D: usize> {
     solid_velocity: &'a [Vector<D>],
     /// `c_ik = α(S_k) (m_ik/ρ_ik) W_ik` per fluid–solid pair.
     stiffness: Vec<Real>,
+    /// `Σ_k c_ik` per fluid particle (the fluid rows' diagonal; the whole product without solid unknowns).
+    fluid_stiffness: Vec<Real>,
     dt: Real,
     unknowns: Option<SolidUnknowns<'a, D>>,
 }
@@ -77,12 +79,17 @@ impl<'a, const D: usize> Capillary<'a, D> {
                 })
             })
             .collect();
+        let fluid_stiffness = (0..n)
+            .into_par_iter()
+            .map(|i| neighbors.range(i).map(|p| stiffness[p]).sum())
+            .collect();
         Self {
             neighbors,
             fluid_position: inputs.fluid_position,
             solid_position: inputs.solid_position,
             solid_velocity: inputs.solid_velocity,
             stiffness,
+            fluid_stiffness,
             dt,
             unknowns: None,
         }
@@ -158,8 +165,7 @@ impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
                 .par_iter_mut()
                 .enumerate()
                 .for_each(|(i, o)| {
-                    let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
-                    *o -= v[i] * (self.dt * c);
+                    *o -= v[i] * (self.dt * self.fluid_stiffness[i]);
                 });
             return;
         };
@@ -189,8 +195,7 @@ impl<const D: usize> VelocityTerm<D> for Capillary<'_, D> {
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, d)| {
-                let c: Real = self.neighbors.range(i).map(|p| self.stiffness[p]).sum();
-                *d -= Matrix::<D>::identity() * (self.dt * c);
+                *d -= Matrix::<D>::identity() * (self.dt * self.fluid_stiffness[i]);
             });
         if let Some(u) = &self.unknowns {
             diag[u.rows()]

@@ -50,8 +50,9 @@ pub struct Drag<'a, const D: usize> {
     fluid_position: &'a [Vector<D>],
     solid_position: &'a [Vector<D>],
     solid_velocity: &'a [Vector<D>],
-    /// `2(d+2) μ_por m_i m_k/(ρ̄_i ρ̄_k) ∇W_ik / (‖x_ik‖² + 0.01H²)` per fluid–solid pair.
-    pair: Vec<Vector<D>>,
+    /// `c_ik` per fluid–solid pair, with the pair vector `g_ik = 2(d+2) μ_por m_i m_k/(ρ̄_i ρ̄_k) ∇W_ik /
+    /// (‖x_ik‖² + 0.01H²) = c_ik x_ik` (radial; one scalar per pair is what the CG products stream).
+    pair: Vec<Real>,
     unknowns: Option<SolidUnknowns<'a, D>>,
 }
 
@@ -67,7 +68,7 @@ impl<'a, const D: usize> Drag<'a, D> {
         let factor = 2.0 * (D as Real + 2.0);
         let eps = 0.01 * support * support;
         let n = inputs.fluid_position.len();
-        let pair: Vec<Vector<D>> = (0..n)
+        let pair: Vec<Real> = (0..n)
             .into_par_iter()
             .flat_map_iter(|i| {
                 neighbors.range(i).map(move |p| {
@@ -77,7 +78,7 @@ impl<'a, const D: usize> Drag<'a, D> {
                         factor * drag_viscosity[k] * inputs.fluid_mass[i] * inputs.solid_mass[k]
                             / (inputs.fluid_phase_density[i] * inputs.solid_density[k])
                             / (x.norm_squared() + eps);
-                    neighbors.radial_grad_w(p, &x) * w
+                    neighbors.radial_grad_factor(p, &x) * w
                 })
             })
             .collect();
@@ -120,7 +121,7 @@ impl<'a, const D: usize> Drag<'a, D> {
         for p in self.neighbors.range(i) {
             let k = self.neighbors.index(p);
             let x = self.fluid_position[i] - self.solid_position[k];
-            f += self.pair[p] * (v[i] - self.solid_velocity_in(k, v)).dot(&x);
+            f += x * (self.pair[p] * (v[i] - self.solid_velocity_in(k, v)).dot(&x));
         }
         f
     }
@@ -131,7 +132,7 @@ impl<'a, const D: usize> Drag<'a, D> {
         for (i, xi) in self.fluid_position.iter().enumerate() {
             for p in self.neighbors.range(i) {
                 let k = self.neighbors.index(p);
-                out[k] -= self.pair[p].dot(&(xi - self.solid_position[k])) / D as Real;
+                out[k] -= self.pair[p] * (xi - self.solid_position[k]).norm_squared() / D as Real;
             }
         }
     }
@@ -152,8 +153,9 @@ impl<'a, const D: usize> Drag<'a, D> {
             for p in to_fluid.range(k) {
                 let i = to_fluid.index(p);
                 let x = self.fluid_position[i] - self.solid_position[k];
-                sum -=
-                    self.pair[origin[p] as usize] * (v[i] - self.solid_velocity_in(k, v)).dot(&x);
+                sum -= x
+                    * (self.pair[origin[p] as usize]
+                        * (v[i] - self.solid_velocity_in(k, v)).dot(&x));
             }
             *f = sum;
         });
@@ -173,11 +175,21 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
             .enumerate()
             .for_each(|(i, o)| {
                 let mut f = Vector::<D>::zeros();
-                for p in self.neighbors.range(i) {
-                    let k = self.neighbors.index(p);
-                    let x = self.fluid_position[i] - self.solid_position[k];
-                    let vk = self.unknown(k).map_or(Vector::<D>::zeros(), |j| v[j]);
-                    f += self.pair[p] * (v[i] - vk).dot(&x);
+                let slots = self.neighbors.range(i);
+                let pairs = self.neighbors.of(i).iter().zip(&self.pair[slots]);
+                if self.unknowns.is_none() {
+                    // Only known solid velocities (fixed and rigid bodies): the fluid rows see `v_i` alone.
+                    for (&k, &c) in pairs {
+                        let x = self.fluid_position[i] - self.solid_position[k as usize];
+                        f += x * (c * v[i].dot(&x));
+                    }
+                } else {
+                    for (&k, &c) in pairs {
+                        let k = k as usize;
+                        let x = self.fluid_position[i] - self.solid_position[k];
+                        let vk = self.unknown(k).map_or(Vector::<D>::zeros(), |j| v[j]);
+                        f += x * (c * (v[i] - vk).dot(&x));
+                    }
                 }
                 *o += f;
             });
@@ -188,7 +200,7 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
                 for p in u.to_fluid.range(k) {
                     let i = u.to_fluid.index(p);
                     let x = self.fluid_position[i] - self.solid_position[k];
-                    *o -= self.pair[u.origin[p] as usize] * (v[i] - v[j]).dot(&x);
+                    *o -= x * (self.pair[u.origin[p] as usize] * (v[i] - v[j]).dot(&x));
                 }
             });
         }
@@ -201,7 +213,7 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
             .for_each(|(i, d)| {
                 for p in self.neighbors.range(i) {
                     let x = self.fluid_position[i] - self.solid_position[self.neighbors.index(p)];
-                    *d += self.pair[p] * x.transpose();
+                    *d += x * x.transpose() * self.pair[p];
                 }
             });
         if let Some(u) = &self.unknowns {
@@ -215,7 +227,7 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
                     }
                     for p in u.to_fluid.range(k) {
                         let x = self.fluid_position[u.to_fluid.index(p)] - self.solid_position[k];
-                        *d += self.pair[u.origin[p] as usize] * x.transpose();
+                        *d += x * x.transpose() * self.pair[u.origin[p] as usize];
                     }
                 });
         }
@@ -233,7 +245,7 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
                         continue;
                     }
                     let x = self.fluid_position[i] - self.solid_position[k];
-                    *b -= self.pair[p] * self.solid_velocity[k].dot(&x);
+                    *b -= x * (self.pair[p] * self.solid_velocity[k].dot(&x));
                 }
             });
     }

@@ -12,12 +12,14 @@ use crate::math::{Matrix, Real, Vector};
 use crate::neighbors::NeighborList;
 use rayon::prelude::*;
 
-/// The viscosity term for one step: per-pair vectors `g_ij = 2(d+2) μ m_i m_j/(ρ_i ρ_j) ∇W_ij / (‖x_ij‖² + 0.01H²)`
-/// are computed once and reused in every CG iteration.
+/// The viscosity term for one step. The pair vectors `g_ij = 2(d+2) μ m_i m_j/(ρ_i ρ_j) ∇W_ij / (‖x_ij‖² + 0.01H²)`
+/// are radial, `g_ij = c_ij x_ij`, so only the scalars `c_ij` are computed once and stored (8 bytes per pair
+/// instead of `8 D`: the CG products stream them every iteration); `c_ij = c_ji` exactly, which keeps the
+/// operator symmetric.
 pub struct Viscosity<'a, const D: usize> {
     neighbors: &'a NeighborList<D>,
     position: &'a [Vector<D>],
-    pair: Vec<Vector<D>>,
+    pair: Vec<Real>,
 }
 
 impl<'a, const D: usize> Viscosity<'a, D> {
@@ -32,9 +34,9 @@ impl<'a, const D: usize> Viscosity<'a, D> {
     ) -> Self {
         let factor = 2.0 * (D as Real + 2.0) * viscosity;
         let eps = 0.01 * support * support;
-        let mut pair = vec![Vector::<D>::zeros(); neighbors.pair_count()];
+        let mut pair = vec![0.0; neighbors.pair_count()];
         // Fill per particle; pair slots of particle i are contiguous.
-        let mut rest: &mut [Vector<D>] = &mut pair;
+        let mut rest: &mut [Real] = &mut pair;
         let mut chunks = Vec::with_capacity(position.len());
         for i in 0..position.len() {
             let (head, tail) = std::mem::take(&mut rest).split_at_mut(neighbors.range(i).len());
@@ -43,14 +45,14 @@ impl<'a, const D: usize> Viscosity<'a, D> {
         }
         chunks.into_par_iter().enumerate().for_each(|(i, slots)| {
             let start = neighbors.range(i).start;
-            for (k, g) in slots.iter_mut().enumerate() {
+            for (k, c) in slots.iter_mut().enumerate() {
                 let p = start + k;
                 let j = neighbors.index(p);
                 let x = position[i] - position[j];
                 let w = factor * mass[i] * mass[j]
                     / (density[i] * density[j])
                     / (x.norm_squared() + eps);
-                *g = neighbors.radial_grad_w(p, &x) * w;
+                *c = neighbors.radial_grad_factor(p, &x) * w;
             }
         });
         Self {
@@ -72,10 +74,11 @@ impl<const D: usize> VelocityTerm<D> for Viscosity<'_, D> {
             .enumerate()
             .for_each(|(i, o)| {
                 let mut f = Vector::<D>::zeros();
-                for p in self.neighbors.range(i) {
-                    let j = self.neighbors.index(p);
+                let slots = self.neighbors.range(i);
+                for (&j, &c) in self.neighbors.of(i).iter().zip(&self.pair[slots]) {
+                    let j = j as usize;
                     let x = self.position[i] - self.position[j];
-                    f += self.pair[p] * (v[i] - v[j]).dot(&x);
+                    f += x * (c * (v[i] - v[j]).dot(&x));
                 }
                 *o += f;
             });
@@ -88,7 +91,7 @@ impl<const D: usize> VelocityTerm<D> for Viscosity<'_, D> {
             .for_each(|(i, d)| {
                 for p in self.neighbors.range(i) {
                     let x = self.position[i] - self.position[self.neighbors.index(p)];
-                    *d += self.pair[p] * x.transpose();
+                    *d += x * x.transpose() * self.pair[p];
                 }
             });
     }

@@ -43,7 +43,8 @@ struct Config {
     warmup: usize,
     /// Steps timed.
     steps: usize,
-    /// Radii of the scaling runs of `seepage_3d` (2 threads).
+    /// Radii of the scaling runs of `seepage_3d` (2 threads). The default spans the 10 k to 200 k
+    /// particles (fluid + solid scale as `r⁻³`: 5 239 at 7.5 mm and 160 000 at 2.5 mm were measured).
     scaling_radii: Vec<Real>,
     /// Thread counts of the base scenes.
     threads: Vec<usize>,
@@ -56,7 +57,7 @@ impl Default for Config {
             sponge_radius: 0.0025,
             warmup: 10,
             steps: 40,
-            scaling_radii: vec![0.0075, 0.005, 0.0035, 0.0025],
+            scaling_radii: vec![0.006, 0.0042, 0.003, 0.0023],
             threads: vec![1, 2],
         }
     }

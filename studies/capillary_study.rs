@@ -21,7 +21,7 @@
 
 use polars::prelude::Column;
 use porous_sph::kernel::CubicSpline;
-use porous_sph::math::Real;
+use porous_sph::math::{Real, Vector};
 use porous_sph::model::capillary::kernel_second_moment;
 use porous_sph::run::Observer;
 use porous_sph::scene::{
@@ -71,6 +71,92 @@ struct Config {
     sample_interval: Real,
     /// Pressure solver tolerance.
     pressure_tolerance: Real,
+    /// The 3D resolution runs of the physical parameter `capillary_rise` (null skips them; `--quick` does).
+    slab: Option<Slab>,
+}
+
+/// The 3D resolution runs: a slab of a smaller block between two tank walls (second axis; z is up), at a coarse
+/// particle radius and at half of it, with `capillary_rise` and with the raw `α₀` it maps to at the coarse radius.
+/// In 3D the model's rise at a fixed `α₀` grows like `1/s` (`V_f = s³`); the physical parameter should remove that.
+/// (In 2D it does not exist: `M₂ ∝ H²` and `V_f = s²`, which is why the sweep above cannot show it.)
+#[derive(Serialize, Deserialize, Debug, Clone)]
+#[serde(deny_unknown_fields, default)]
+struct Slab {
+    /// Particle radius of the coarse runs in metres (the fine runs use half).
+    particle_radius: Real,
+    /// The physical capillary rise `Z*` in metres (scene field `capillary_rise`).
+    rise: Real,
+    /// Slab depth between the walls, metres.
+    depth: Real,
+    /// Block width, metres.
+    block_width: Real,
+    /// Block height, metres.
+    block_height: Real,
+    /// Width of each pool, metres.
+    pool_width: Real,
+    /// Depth of the pools, metres.
+    water_level: Real,
+}
+
+impl Default for Slab {
+    fn default() -> Self {
+        Self {
+            particle_radius: 0.0025,
+            rise: 0.015,
+            depth: 0.04,
+            block_width: 0.06,
+            block_height: 0.08,
+            pool_width: 0.04,
+            water_level: 0.03,
+        }
+    }
+}
+
+impl Slab {
+    fn layout(&self, particle_radius: Real) -> Layout {
+        Layout {
+            particle_radius,
+            pool_width: self.pool_width,
+            block_width: self.block_width,
+            block_height: self.block_height,
+            water_level: self.water_level,
+            depth: Some(self.depth),
+            margin: 1.0,
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        require_positive(&[
+            ("slab.particle_radius", self.particle_radius),
+            ("slab.rise", self.rise),
+            ("slab.depth", self.depth),
+            ("slab.block_width", self.block_width),
+            ("slab.block_height", self.block_height),
+            ("slab.pool_width", self.pool_width),
+            ("slab.water_level", self.water_level),
+        ])?;
+        let h = 4.0 * self.particle_radius;
+        for (name, size) in [
+            ("slab.depth", self.depth),
+            ("slab.block_width", self.block_width),
+            ("slab.pool_width", self.pool_width),
+        ] {
+            if size < 2.0 * h + 4.0 * self.particle_radius {
+                return Err(format!(
+                    "config field `{name}` must be at least 2H + 2 spacings = {} m at slab.particle_radius {} \
+                     (the front is measured at least H from the walls and sides)",
+                    2.0 * h + 4.0 * self.particle_radius,
+                    self.particle_radius
+                ));
+            }
+        }
+        if self.water_level + self.rise >= self.block_height {
+            return Err(
+                "config fields `slab.water_level` + `slab.rise` must stay below `slab.block_height`".into(),
+            );
+        }
+        Ok(())
+    }
 }
 
 impl Default for Config {
@@ -90,6 +176,7 @@ impl Default for Config {
             settle_spacings: 0.25,
             sample_interval: 0.1,
             pressure_tolerance: 5e-4,
+            slab: Some(Slab::default()),
         }
     }
 }
@@ -98,6 +185,7 @@ impl StudyConfig for Config {
     fn quick() -> Self {
         Self {
             particle_radius: 0.0025,
+            slab: None,
             ..Self::default()
         }
     }
@@ -132,18 +220,86 @@ impl StudyConfig for Config {
             return Err("config field `falloffs` needs at least two values in [0, 1]".into());
         }
         require_non_negative(&[("viscosity", self.viscosity)])?;
-        Ok(())
+        self.slab.as_ref().map_or(Ok(()), Slab::validate)
     }
 }
 
-/// x range of the block.
-fn block(c: &Config) -> (Real, Real) {
-    (c.pool_width, c.pool_width + c.block_width)
+/// The pools-and-block layout of a run: the 2D sweep's, or the 3D slab's of the resolution runs.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    particle_radius: Real,
+    pool_width: Real,
+    block_width: Real,
+    block_height: Real,
+    water_level: Real,
+    /// Depth of the 3D slab (the second axis, between tank walls); `None` for the 2D sweep.
+    depth: Option<Real>,
+    /// Distance of the measured interior from the block's sides, the pools' ends and the slab's walls, in kernel
+    /// supports H.
+    margin: Real,
 }
 
-fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
-    let (b0, b1) = block(c);
-    let length = b1 + c.pool_width;
+impl Layout {
+    /// The 2D sweep's layout.
+    fn sweep(c: &Config) -> Self {
+        Self {
+            particle_radius: c.particle_radius,
+            pool_width: c.pool_width,
+            block_width: c.block_width,
+            block_height: c.block_height,
+            water_level: c.water_level,
+            depth: None,
+            margin: 2.0,
+        }
+    }
+
+    /// x range of the block.
+    fn block(&self) -> (Real, Real) {
+        (self.pool_width, self.pool_width + self.block_width)
+    }
+
+    fn dim(&self) -> usize {
+        if self.depth.is_some() {
+            3
+        } else {
+            2
+        }
+    }
+
+    /// Corners of the box `[x0, x1] × [z0, z1]` (× `[0, depth]` along the second axis in 3D).
+    fn span(&self, x0: Real, x1: Real, z0: Real, z1: Real) -> (Vec<Real>, Vec<Real>) {
+        match self.depth {
+            Some(d) => (vec![x0, 0.0, z0], vec![x1, d, z1]),
+            None => (vec![x0, z0], vec![x1, z1]),
+        }
+    }
+}
+
+/// How the block attracts water: the raw `α₀` of Eq. 13 (N/m) or the physical `capillary_rise` (m).
+#[derive(Clone, Copy, Debug)]
+enum Attraction {
+    Adhesion(Real),
+    Rise(Real),
+}
+
+fn scene(c: &Config, layout: &Layout, attraction: Attraction, falloff: Real) -> Scene {
+    let (b0, b1) = layout.block();
+    let length = b1 + layout.pool_width;
+    let block = |x0: Real, x1: Real| {
+        let (min, max) = layout.span(x0, x1, 0.0, layout.water_level);
+        FluidBlock {
+            min,
+            max,
+            velocity: None,
+            ..Default::default()
+        }
+    };
+    let (tank_min, tank_max) = layout.span(0.0, length, 0.0, layout.block_height + 0.05);
+    let (body_min, body_max) = layout.span(b0, b1, 0.0, layout.block_height);
+    let (adhesion, capillary_rise) = match attraction {
+        Attraction::Adhesion(a) => (a, None),
+        Attraction::Rise(z) => (0.0, Some(z)),
+    };
     Scene {
         time_step: TimeStep::Fixed(1e-3),
         fluid: FluidMaterial {
@@ -155,40 +311,27 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
             max_iterations: 200,
             ..Default::default()
         },
-        fluid_blocks: vec![
-            FluidBlock {
-                min: vec![0.0, 0.0],
-                max: vec![b0, c.water_level],
-                velocity: None,
-                ..Default::default()
-            },
-            FluidBlock {
-                min: vec![b1, 0.0],
-                max: vec![length, c.water_level],
-                velocity: None,
-                ..Default::default()
-            },
-        ],
+        fluid_blocks: vec![block(0.0, b0), block(b1, length)],
         boundaries: vec![Boundary::Tank(TankShape {
-            min: vec![0.0, 0.0],
-            max: vec![length, c.block_height + 0.05],
+            min: tank_min,
+            max: tank_max,
             open_top: true,
         })],
         porous_bodies: vec![PorousBody {
             drag: c.porous_viscosity,
             adhesion,
+            capillary_rise,
             adhesion_falloff: falloff,
-
             ..PorousBody::new(
                 Shape::Box(BoxShape {
-                    min: vec![b0, 0.0],
-                    max: vec![b1, c.block_height],
+                    min: body_min,
+                    max: body_max,
                 }),
                 c.porosity,
                 1500.0,
             )
         }],
-        ..Scene::new(2, c.particle_radius, c.max_time)
+        ..Scene::new(layout.dim(), layout.particle_radius, c.max_time)
     }
 }
 
@@ -196,16 +339,20 @@ fn scene(c: &Config, adhesion: Real, falloff: Real) -> Scene {
 type FrontSample = (Real, Real, Real, Real);
 
 /// The front now: (wet height, saturated height, outer water level).
-fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
-    let (b0, b1) = block(c);
-    let h = 4.0 * c.particle_radius;
-    let s = 2.0 * c.particle_radius;
-    let rows = (c.block_height / s).ceil() as usize + 1;
+fn front<const D: usize>(sim: &Simulation<D>, l: &Layout) -> (Real, Real, Real) {
+    let (b0, b1) = l.block();
+    let h = 4.0 * l.particle_radius;
+    let s = 2.0 * l.particle_radius;
+    let m = l.margin * h;
+    let up = D - 1;
+    // In the slab, only particles at least `m` from its two walls.
+    let inside = |x: &Vector<D>| l.depth.is_none_or(|d| x[1] > m && x[1] < d - m);
+    let rows = (l.block_height / s).ceil() as usize + 1;
     let (mut sum, mut count) = (vec![0.0; rows], vec![0u32; rows]);
     let solid = sim.solid();
     for (x, &sat) in solid.position.iter().zip(&solid.saturation) {
-        if x[0] > b0 + 2.0 * h && x[0] < b1 - 2.0 * h {
-            let j = ((x[1] - 0.5 * s) / s).round().max(0.0) as usize;
+        if x[0] > b0 + m && x[0] < b1 - m && inside(x) {
+            let j = ((x[up] - 0.5 * s) / s).round().max(0.0) as usize;
             if j < rows {
                 sum[j] += sat;
                 count[j] += 1;
@@ -224,19 +371,18 @@ fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
                 centre(j - 1) + (a - threshold) / (a - b) * s
             }
             Some(j) => centre(j - 1) + 0.5 * s,
-            None => c.block_height,
+            None => l.block_height,
         }
     };
-    let length = b1 + c.pool_width;
+    let length = b1 + l.pool_width;
     let (mut tops, mut n) = (0.0, 0);
     let w = 2.0 * s;
     let mut columns: std::collections::BTreeMap<i64, Real> = Default::default();
     for x in &sim.fluid().position {
-        let in_pool = (x[0] > 2.0 * h && x[0] < b0 - 2.0 * h)
-            || (x[0] > b1 + 2.0 * h && x[0] < length - 2.0 * h);
-        if in_pool && x[1] < c.water_level + 4.0 * h {
+        let in_pool = (x[0] > m && x[0] < b0 - m) || (x[0] > b1 + m && x[0] < length - m);
+        if in_pool && inside(x) && x[up] < l.water_level + 4.0 * h {
             let e = columns.entry((x[0] / w).floor() as i64).or_insert(0.0);
-            *e = e.max(x[1]);
+            *e = e.max(x[up]);
         }
     }
     for v in columns.values() {
@@ -254,24 +400,25 @@ fn front(sim: &Simulation<2>, c: &Config) -> (Real, Real, Real) {
 /// Samples the front, logs it, and stops the run once the wet and saturated heights settle (`settle_spacings`).
 struct FrontProbe<'a> {
     config: &'a Config,
+    layout: Layout,
     next: Real,
     history: Vec<FrontSample>,
     stop: &'a AtomicBool,
 }
 
-impl Observer<2> for FrontProbe<'_> {
-    fn observe(&mut self, sim: &Simulation<2>, stats: &StepStats) -> anyhow::Result<()> {
+impl<const D: usize> Observer<D> for FrontProbe<'_> {
+    fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()> {
         if stats.time + 1e-12 < self.next {
             return Ok(());
         }
         self.next += self.config.sample_interval;
-        let (wet, saturated, level) = front(sim, self.config);
+        let (wet, saturated, level) = front(sim, &self.layout);
         self.history.push((stats.time, wet, saturated, level));
         let window = (1.0 / self.config.sample_interval).round() as usize;
         if self.history.len() > window && stats.time > 1.0 {
             let then = self.history[self.history.len() - 1 - window];
             let moved = (wet - then.1).abs().max((saturated - then.2).abs());
-            if moved < self.config.settle_spacings * 2.0 * self.config.particle_radius {
+            if moved < self.config.settle_spacings * 2.0 * self.layout.particle_radius {
                 self.stop.store(true, Ordering::Relaxed);
             }
         }
@@ -290,29 +437,46 @@ struct Rise {
     predicted: Real,
 }
 
-fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Option<Rise> {
-    let case = format!("a{adhesion}_b{falloff}");
+/// Runs case `case` of `layout` in `D` dimensions and logs its front under `entity` (`<entity>/wet_height`,
+/// `<entity>/saturated_height`).
+fn run_case<const D: usize>(
+    study: &mut Study,
+    c: &Config,
+    layout: &Layout,
+    (case, entity): (&str, &str),
+    attraction: Attraction,
+    falloff: Real,
+) -> Option<Rise> {
     let stop = AtomicBool::new(false);
     let mut probe = FrontProbe {
         config: c,
+        layout: *layout,
         next: c.sample_interval,
         history: Vec::new(),
         stop: &stop,
     };
-    let scene = scene(c, adhesion, falloff);
-    if let Err(e) = study.try_simulate_until::<2>(&case, &scene, &mut [&mut probe], Some(&stop)) {
-        study.record_unstable(&case, &e);
+    let scene = scene(c, layout, attraction, falloff);
+    if let Err(e) = study.try_simulate_until::<D>(case, &scene, &mut [&mut probe], Some(&stop)) {
+        study.record_unstable(case, &e);
         return None;
     }
     for &(t, wet, saturated, _) in &probe.history {
-        let _ = study.recorder.log_scalar("front/wet_height", t, 0, wet);
         let _ = study
             .recorder
-            .log_scalar("front/saturated_height", t, 0, saturated);
+            .log_scalar(&format!("{entity}/wet_height"), t, 0, wet);
+        let _ = study
+            .recorder
+            .log_scalar(&format!("{entity}/saturated_height"), t, 0, saturated);
     }
     let &(t, wet, saturated, level) = probe.history.last()?;
     println!("capillary_study: case {case}: wet {wet:.4} m, saturated {saturated:.4} m, level {level:.4} m at {t:.2} s");
-    let predicted = adhesion * rise_per_adhesion(c);
+    let per = rise_per_adhesion(D, layout.particle_radius);
+    let adhesion = match attraction {
+        Attraction::Adhesion(a) => a,
+        // The α₀ the solver maps the rise to (`capillary::adhesion_for_rise`, the inverse of `per`).
+        Attraction::Rise(z) => z / per,
+    };
+    let predicted = adhesion * per;
     Some(Rise {
         history: probe.history,
         adhesion,
@@ -324,11 +488,110 @@ fn run_case(study: &mut Study, c: &Config, adhesion: Real, falloff: Real) -> Opt
     })
 }
 
-/// The model's `Z*/α₀ = M₂/(d ρ g V_f)` at the config's resolution (MODEL.md, capillary rise).
-fn rise_per_adhesion(c: &Config) -> Real {
-    let r = c.particle_radius;
-    let v_f = lattice_volume(&CubicSpline::<2>::for_particle_radius(r), r);
-    kernel_second_moment(2, 4.0 * r) / (RHO_F * G * v_f)
+/// The model's `Z*/α₀ = M₂/(d ρ g V_f)` at particle radius `r` in `dim` dimensions (MODEL.md, capillary rise).
+fn rise_per_adhesion(dim: usize, r: Real) -> Real {
+    let v_f = if dim == 2 {
+        lattice_volume(&CubicSpline::<2>::for_particle_radius(r), r)
+    } else {
+        lattice_volume(&CubicSpline::<3>::for_particle_radius(r), r)
+    };
+    kernel_second_moment(dim, 4.0 * r) / (RHO_F * G * v_f)
+}
+
+/// The 3D resolution runs of [`Slab`]: the coarse run (its `capillary_rise` is the raw `α₀` of both raw runs), and
+/// at half the radius the raw `α₀` and the same `capillary_rise`. Checks: with `capillary_rise` the rise above the
+/// pools changes by at most 10 % when the radius halves; with the raw `α₀` it changes by more than 10 % (the model
+/// predicts 2×). Writes `slab.csv`.
+fn slab_runs(study: &mut Study, c: &Config, slab: &Slab) {
+    let (coarse, fine) = (slab.particle_radius, 0.5 * slab.particle_radius);
+    let falloff = c.falloffs[0];
+    let raw = slab.rise / rise_per_adhesion(3, coarse);
+    let runs = [
+        (
+            "slab_coarse",
+            coarse,
+            Attraction::Rise(slab.rise),
+            "capillary_rise",
+        ),
+        (
+            "slab_fine_rise",
+            fine,
+            Attraction::Rise(slab.rise),
+            "capillary_rise",
+        ),
+        ("slab_fine_raw", fine, Attraction::Adhesion(raw), "adhesion"),
+    ];
+    let mut done = Vec::new();
+    for (case, radius, attraction, parameter) in runs {
+        let layout = slab.layout(radius);
+        if let Some(r) = run_case::<3>(study, c, &layout, (case, case), attraction, falloff) {
+            done.push((radius, parameter, r));
+        }
+    }
+    let rise = |r: &Rise| r.wet - r.level;
+    if let [(_, _, c0), (_, _, physical), (_, _, raw_fine)] = &done[..] {
+        study.check_close(
+            "slab",
+            "rise(r/2)/rise(r) with capillary_rise",
+            rise(physical) / rise(c0),
+            1.0,
+            0.1,
+            "1",
+        );
+        let ratio = rise(raw_fine) / rise(c0);
+        study.check(
+            "slab",
+            "rise(r/2)/rise(r) with raw alpha0 (changes: |ratio - 1| > 0.1)",
+            ratio,
+            2.0,
+            0.0,
+            "1",
+            (ratio - 1.0).abs() > 0.1,
+        );
+    } else {
+        study.check(
+            "slab",
+            "slab runs that ended without instability",
+            done.len() as Real,
+            3.0,
+            0.0,
+            "runs",
+            false,
+        );
+    }
+    study.write_table(
+        "slab.csv",
+        vec![
+            Column::new(
+                "particle_radius".into(),
+                done.iter().map(|d| d.0).collect::<Vec<Real>>(),
+            ),
+            Column::new(
+                "parameter".into(),
+                done.iter().map(|d| d.1).collect::<Vec<&str>>(),
+            ),
+            Column::new(
+                "adhesion".into(),
+                done.iter().map(|d| d.2.adhesion).collect::<Vec<Real>>(),
+            ),
+            Column::new(
+                "water_level".into(),
+                done.iter().map(|d| d.2.level).collect::<Vec<Real>>(),
+            ),
+            Column::new(
+                "wet_height".into(),
+                done.iter().map(|d| d.2.wet).collect::<Vec<Real>>(),
+            ),
+            Column::new(
+                "rise".into(),
+                done.iter().map(|d| rise(&d.2)).collect::<Vec<Real>>(),
+            ),
+            Column::new(
+                "predicted_rise".into(),
+                done.iter().map(|d| d.2.predicted).collect::<Vec<Real>>(),
+            ),
+        ],
+    );
 }
 
 /// Least-squares line through `(x, y)`: slope and R².
@@ -354,7 +617,16 @@ fn main() {
     let (mut study, c) = Study::start::<Config>("capillary_study");
     let h = 4.0 * c.particle_radius;
     let mut rises = Vec::new();
-    if let Some(r) = run_case(&mut study, &c, 0.0, c.falloffs[0]) {
+    let sweep = Layout::sweep(&c);
+    let sweep_case = |alpha: Real, beta: Real| format!("a{alpha}_b{beta}");
+    if let Some(r) = run_case::<2>(
+        &mut study,
+        &c,
+        &sweep,
+        (&sweep_case(0.0, c.falloffs[0]), "front"),
+        Attraction::Adhesion(0.0),
+        c.falloffs[0],
+    ) {
         study.check_at_most(
             "a0",
             "wet height above the water level without adhesion (m)",
@@ -368,7 +640,14 @@ fn main() {
     for &beta in &c.falloffs {
         let mut points: Vec<(Real, Real)> = reference.map(|z| vec![(0.0, z)]).unwrap_or_default();
         for &alpha in c.adhesions.iter().filter(|a| **a > 0.0) {
-            if let Some(r) = run_case(&mut study, &c, alpha, beta) {
+            if let Some(r) = run_case::<2>(
+                &mut study,
+                &c,
+                &sweep,
+                (&sweep_case(alpha, beta), "front"),
+                Attraction::Adhesion(alpha),
+                beta,
+            ) {
                 points.push((alpha, r.wet - r.level));
                 rises.push(r);
             }
@@ -393,7 +672,7 @@ fn main() {
             .collect();
         if below.len() >= 3 {
             let (slope, r2) = fit(&below);
-            let predicted = rise_per_adhesion(&c);
+            let predicted = rise_per_adhesion(2, c.particle_radius);
             study.check(
                 &case,
                 "R^2 of rise against adhesion",
@@ -468,6 +747,9 @@ fn main() {
             Column::new("predicted_rise".into(), col(|r| r.predicted)),
         ],
     );
+    if let Some(slab) = &c.slab {
+        slab_runs(&mut study, &c, slab);
+    }
     let rows = |f: &dyn Fn(&Rise, &FrontSample) -> Real| {
         rises
             .iter()

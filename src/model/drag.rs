@@ -176,20 +176,11 @@ impl<const D: usize> VelocityTerm<D> for Drag<'_, D> {
             .for_each(|(i, o)| {
                 let mut f = Vector::<D>::zeros();
                 let slots = self.neighbors.range(i);
-                let pairs = self.neighbors.of(i).iter().zip(&self.pair[slots]);
-                if self.unknowns.is_none() {
-                    // Only known solid velocities (fixed and rigid bodies): the fluid rows see `v_i` alone.
-                    for (&k, &c) in pairs {
-                        let x = self.fluid_position[i] - self.solid_position[k as usize];
-                        f += x * (c * v[i].dot(&x));
-                    }
-                } else {
-                    for (&k, &c) in pairs {
-                        let k = k as usize;
-                        let x = self.fluid_position[i] - self.solid_position[k];
-                        let vk = self.unknown(k).map_or(Vector::<D>::zeros(), |j| v[j]);
-                        f += x * (c * (v[i] - vk).dot(&x));
-                    }
+                for (&k, &c) in self.neighbors.of(i).iter().zip(&self.pair[slots]) {
+                    let k = k as usize;
+                    let x = self.fluid_position[i] - self.solid_position[k];
+                    let vk = self.unknown(k).map_or(Vector::<D>::zeros(), |j| v[j]);
+                    f += x * (c * (v[i] - vk).dot(&x));
                 }
                 *o += f;
             });

@@ -22,7 +22,7 @@
 use polars::prelude::Column;
 use porous_sph::kernel::CubicSpline;
 use porous_sph::math::{Real, Vector};
-use porous_sph::model::capillary::kernel_second_moment;
+use porous_sph::model::capillary::{adhesion_for_rise, kernel_second_moment};
 use porous_sph::run::Observer;
 use porous_sph::scene::{
     lattice_volume, Boundary, BoxShape, FluidBlock, FluidMaterial, PorousBody,
@@ -473,8 +473,7 @@ fn run_case<const D: usize>(
     let per = rise_per_adhesion(D, layout.particle_radius);
     let adhesion = match attraction {
         Attraction::Adhesion(a) => a,
-        // The α₀ the solver maps the rise to (`capillary::adhesion_for_rise`, the inverse of `per`).
-        Attraction::Rise(z) => z / per,
+        Attraction::Rise(z) => adhesion_for(D, layout.particle_radius, z),
     };
     let predicted = adhesion * per;
     Some(Rise {
@@ -490,12 +489,21 @@ fn run_case<const D: usize>(
 
 /// The model's `Z*/α₀ = M₂/(d ρ g V_f)` at particle radius `r` in `dim` dimensions (MODEL.md, capillary rise).
 fn rise_per_adhesion(dim: usize, r: Real) -> Real {
-    let v_f = if dim == 2 {
+    kernel_second_moment(dim, 4.0 * r) / (RHO_F * G * fluid_volume(dim, r))
+}
+
+/// The `α₀` the solver maps a `capillary_rise` of `rise` metres to at particle radius `r` (the same call).
+fn adhesion_for(dim: usize, r: Real, rise: Real) -> Real {
+    adhesion_for_rise(dim, 4.0 * r, fluid_volume(dim, r), RHO_F, G, rise)
+}
+
+/// The fluid particle volume `V_f` at particle radius `r` in `dim` dimensions (the solver's lattice volume).
+fn fluid_volume(dim: usize, r: Real) -> Real {
+    if dim == 2 {
         lattice_volume(&CubicSpline::<2>::for_particle_radius(r), r)
     } else {
         lattice_volume(&CubicSpline::<3>::for_particle_radius(r), r)
-    };
-    kernel_second_moment(dim, 4.0 * r) / (RHO_F * G * v_f)
+    }
 }
 
 /// The 3D resolution runs of [`Slab`]: the coarse run (its `capillary_rise` is the raw `α₀` of both raw runs), and
@@ -505,7 +513,7 @@ fn rise_per_adhesion(dim: usize, r: Real) -> Real {
 fn slab_runs(study: &mut Study, c: &Config, slab: &Slab) {
     let (coarse, fine) = (slab.particle_radius, 0.5 * slab.particle_radius);
     let falloff = c.falloffs[0];
-    let raw = slab.rise / rise_per_adhesion(3, coarse);
+    let raw = adhesion_for(3, coarse, slab.rise);
     let runs = [
         (
             "slab_coarse",

@@ -35,6 +35,18 @@ use crate::scene::{
 use crate::sources::Sources;
 use std::time::Instant;
 
+/// Runs `f` on a worker thread of the current rayon pool. Each parallel loop started from outside a pool (the main
+/// thread of a program) hands its work to the pool and puts the caller to sleep until the loop is done: a context
+/// switch per loop, and a step has about a hundred loops (17 % of a ten-iteration pressure solve on one thread,
+/// `benches/step.rs`). From a worker (nested calls, `ThreadPool::install`) `f` runs in place.
+fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        f()
+    } else {
+        rayon::scope(|_| f())
+    }
+}
+
 fn ms_since(t: Instant) -> Real {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -724,6 +736,10 @@ impl<const D: usize> Simulation<D> {
 
     /// Part 1 of the step: re-sort (every [`RESORT_INTERVAL`] steps), neighbour lists and kernel caches.
     pub fn update_neighbors(&mut self) {
+        on_pool(|| self.update_neighbors_on_pool())
+    }
+
+    fn update_neighbors_on_pool(&mut self) {
         let h = self.kernel.support();
         let mut grid = Grid::build(&self.fluid.position, h);
         if self.step % RESORT_INTERVAL == 0 {
@@ -777,6 +793,10 @@ impl<const D: usize> Simulation<D> {
 
     /// Part 2 of the step: densities of Eq. 1 (after [`update_neighbors`](Self::update_neighbors)).
     pub fn update_densities(&mut self) {
+        on_pool(|| self.update_densities_on_pool())
+    }
+
+    fn update_densities_on_pool(&mut self) {
         let rho0 = self.settings.rest_density;
         let solids = self.has_solids();
         let out = if solids {
@@ -831,6 +851,10 @@ impl<const D: usize> Simulation<D> {
     /// `coupling: explicit` the drag and adhesion are evaluated with `v^n` and added as forces before the solve
     /// instead (and their reactions reach the elastic bodies in [`ElasticBodies::finish`]).
     pub fn solve_velocities(&mut self, dt: Real) -> Option<implicit::CgStats> {
+        on_pool(|| self.solve_velocities_on_pool(dt))
+    }
+
+    fn solve_velocities_on_pool(&mut self, dt: Real) -> Option<implicit::CgStats> {
         let g = self.settings.gravity;
         self.v_star.clear();
         self.v_star
@@ -1089,6 +1113,10 @@ impl<const D: usize> Simulation<D> {
 
     /// Part 5: the pressure solve on `v*`; leaves the pressure accelerations for integration.
     pub fn solve_pressure(&mut self, dt: Real) -> pressure::PressureStats {
+        on_pool(|| self.solve_pressure_on_pool(dt))
+    }
+
+    fn solve_pressure_on_pool(&mut self, dt: Real) -> pressure::PressureStats {
         // The solve writes these while it reads the rest of the state: move them out for its duration.
         let mut p = std::mem::take(&mut self.fluid.pressure);
         let mut wall_p = std::mem::take(&mut self.boundary.pressure);
@@ -1331,6 +1359,10 @@ impl<const D: usize> Simulation<D> {
 
     /// Advances the simulation by one time step.
     pub fn step(&mut self) -> Result<StepStats, SimError> {
+        on_pool(|| self.step_on_pool())
+    }
+
+    fn step_on_pool(&mut self) -> Result<StepStats, SimError> {
         let t0 = Instant::now();
         self.porous_ms = 0.0;
         self.elastic_ms = 0.0;

@@ -12,8 +12,15 @@
 //!
 //! The skipping rows (`<scene>-no_<term>`) run the same scene without one optional term: capillary adhesion,
 //! drag, viscosity, elasticity (the sponge fixed), and the skeleton pressure's cost is shown by the sponge with
-//! incompressible pores (`sponge_2d-incompressible`), which must solve it every step. The scaling rows
-//! (`seepage_3d-n<k>`) repeat `seepage_3d` at the radii of `scaling_radii`.
+//! incompressible pores (`sponge_2d-incompressible`), which must solve it every step. Two series show how the cost
+//! grows with the particle count, both at the largest thread count:
+//! - refinement (`seepage_3d-n<k>`): `seepage_3d` at the radii of `scaling_radii`. The time step stays 1 ms, so the
+//!   finer the particles, the more of them a particle moves past per step and the more pressure iterations the
+//!   solve needs (Jacobi's convergence rate falls with resolution): this series measures the solver and the scene
+//!   together;
+//! - tiling (`seepage_3d-tiles<k>`): `k × k` copies of the `seepage_3d` pool side by side in one tank, at the
+//!   radius `tiling_radius` (the same physics per column, so the same work per particle): this series measures the
+//!   implementation's cost per particle alone, which should not grow with N.
 //!
 //! Writes `perf.csv`
 //! (`scene,dim,fluid_particles,solid_particles,threads,ms_per_step,ns_per_particle_step,pressure_iterations,cg_iterations`;
@@ -46,6 +53,10 @@ struct Config {
     /// Radii of the scaling runs of `seepage_3d` (2 threads). The default spans the issue's 10 k to 200 k
     /// particles (fluid + solid scale as `r⁻³`: 5 239 at 7.5 mm and 160 000 at 2.5 mm were measured).
     scaling_radii: Vec<Real>,
+    /// Tile counts `k` of the tiling runs (`k × k` pools, 2 threads).
+    tiles: Vec<usize>,
+    /// Particle radius of the tiling runs in metres.
+    tiling_radius: Real,
     /// Thread counts of the base scenes.
     threads: Vec<usize>,
 }
@@ -58,6 +69,8 @@ impl Default for Config {
             warmup: 10,
             steps: 40,
             scaling_radii: vec![0.006, 0.0042, 0.003, 0.0023],
+            tiles: vec![1, 2, 3, 4],
+            tiling_radius: 0.006,
             threads: vec![1, 2],
         }
     }
@@ -71,6 +84,8 @@ impl StudyConfig for Config {
             warmup: 5,
             steps: 20,
             scaling_radii: vec![0.01, 0.0075, 0.005],
+            tiles: vec![1, 2],
+            tiling_radius: 0.01,
             threads: vec![1, 2],
         }
     }
@@ -79,12 +94,16 @@ impl StudyConfig for Config {
         require_positive(&[
             ("particle_radius", self.particle_radius),
             ("sponge_radius", self.sponge_radius),
+            ("tiling_radius", self.tiling_radius),
         ])?;
-        if self.particle_radius > 0.02 || self.sponge_radius > 0.01 {
+        if self.tiles.len() < 2 || self.tiles.iter().any(|&k| k == 0 || k > 16) {
+            return Err("config field `tiles` needs at least two tile counts in [1, 16]".into());
+        }
+        if self.particle_radius > 0.02 || self.sponge_radius > 0.01 || self.tiling_radius > 0.02 {
             return Err(format!(
-                "config fields `particle_radius` (got {}) and `sponge_radius` (got {}) must be at most 0.02 and \
-                 0.01 m (the scenes are 0.4 m and 0.1 m across)",
-                self.particle_radius, self.sponge_radius
+                "config fields `particle_radius` (got {}), `tiling_radius` (got {}) and `sponge_radius` (got {}) \
+                 must be at most 0.02, 0.02 and 0.01 m (the scenes are 0.4 m and 0.1 m across)",
+                self.particle_radius, self.tiling_radius, self.sponge_radius
             ));
         }
         if self.steps == 0 {
@@ -124,16 +143,36 @@ fn fluid_scene(r: Real, viscosity: Real) -> Scene {
 /// A pool `0.4 × 0.4 × 0.1` with a dry porous block `[0.1, 0.3]² × [0, 0.2]` standing in it (φ = 0.6,
 /// ρ_s = 2000, μ_por `drag`, α₀ `adhesion`, β_cap 0.5), fluid viscosity `viscosity`.
 fn seepage_scene(r: Real, drag: Real, adhesion: Real, viscosity: Real) -> Scene {
+    tiled_seepage_scene(r, drag, adhesion, viscosity, 1)
+}
+
+/// [`seepage_scene`] repeated `k × k` times side by side: one tank `0.4k × 0.4k` of water 0.1 m deep with a block
+/// in the middle of every `0.4 × 0.4` tile.
+fn tiled_seepage_scene(r: Real, drag: Real, adhesion: Real, viscosity: Real, k: usize) -> Scene {
+    let side = 0.4 * k as Real;
+    let blocks = (0..k * k)
+        .map(|t| {
+            let (x, y) = (0.4 * (t % k) as Real, 0.4 * (t / k) as Real);
+            format!(
+                r#"{{"shape": {{"box": {{"min": [{}, {}, 0.0], "max": [{}, {}, 0.2]}}}},
+            "porosity": 0.6, "solid_density": 2000.0, "drag": {drag}, "adhesion": {adhesion},
+            "adhesion_falloff": 0.5}}"#,
+                x + 0.1,
+                y + 0.1,
+                x + 0.3,
+                y + 0.3
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(",\n");
     Scene::from_json(&format!(
         r#"{{
         "dim": 3, "particle_radius": {r}, "end_time": 10.0,
         "time_step": {{"fixed": 0.001}},
         "fluid": {{"rest_density": 1000.0, "viscosity": {viscosity}}},
-        "fluid_blocks": [{{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.4, 0.1]}}],
-        "porous_bodies": [{{"shape": {{"box": {{"min": [0.1, 0.1, 0.0], "max": [0.3, 0.3, 0.2]}}}},
-            "porosity": 0.6, "solid_density": 2000.0, "drag": {drag}, "adhesion": {adhesion},
-            "adhesion_falloff": 0.5}}],
-        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [0.4, 0.4, 0.4], "open_top": true}}}}]
+        "fluid_blocks": [{{"min": [0.0, 0.0, 0.0], "max": [{side}, {side}, 0.1]}}],
+        "porous_bodies": [{blocks}],
+        "boundaries": [{{"tank": {{"min": [0.0, 0.0, 0.0], "max": [{side}, {side}, 0.4], "open_top": true}}}}]
     }}"#
     ))
     .expect("the study's seepage scene is valid")
@@ -264,6 +303,23 @@ fn measure<const D: usize>(
     })
 }
 
+/// Prints how the cost per step grows between the smallest and the largest run of a scaling series: the exponent of
+/// `N`, the cost per particle-step and the pressure iterations per step at both ends.
+fn print_growth(series: &str, runs: &[Timing], threads: usize) {
+    if let (Some(a), Some(b)) = (runs.first(), runs.last()) {
+        let (na, nb) = ((a.fluid + a.solid) as Real, (b.fluid + b.solid) as Real);
+        println!(
+            "{STUDY}: {series}, seepage_3d from {na} to {nb} particles: cost per step grows as N^{:.2} ({:.0} -> \
+             {:.0} ns per particle-step, {:.2} -> {:.2} pressure iterations, {threads} threads)",
+            (b.ms_per_step / a.ms_per_step).ln() / (nb / na).ln(),
+            a.ns_per_particle_step(),
+            b.ns_per_particle_step(),
+            a.pressure_iterations,
+            b.pressure_iterations
+        );
+    }
+}
+
 /// Runs one case and records instability as a failed check.
 fn run<const D: usize>(
     study: &mut Study,
@@ -385,15 +441,16 @@ fn main() {
             scaling.push(t);
         }
     }
-    if let (Some(a), Some(b)) = (scaling.first(), scaling.last()) {
-        let (na, nb) = ((a.fluid + a.solid) as Real, (b.fluid + b.solid) as Real);
-        println!(
-            "{STUDY}: seepage_3d from {na} to {nb} particles: cost per step grows as N^{:.2} ({:.0} -> {:.0} ns per \
-             particle-step, {two} threads)",
-            (b.ms_per_step / a.ms_per_step).ln() / (nb / na).ln(),
-            a.ns_per_particle_step(),
-            b.ns_per_particle_step()
-        );
+    let mut tiling = Vec::new();
+    for &k in &c.tiles {
+        let name = format!("seepage_3d-tiles{k}");
+        let scene = tiled_seepage_scene(c.tiling_radius, 5.0, 500.0, 0.01, k);
+        if let Some(t) = run::<3>(&mut study, &mut rows, &name, &scene, two, &c) {
+            tiling.push(t);
+        }
+    }
+    for (series, runs) in [("refinement", &scaling), ("tiling", &tiling)] {
+        print_growth(series, runs, two);
     }
 
     for &threads in &c.threads {

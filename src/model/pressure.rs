@@ -103,6 +103,10 @@ pub struct PressureWorkspace<const D: usize> {
     error: Vec<Real>,
     p_over_rho2: Vec<Real>,
     boundary_grad: Vec<Vector<D>>,
+    /// `G_i = Σ_j m_j ∇W_ij + Σ_b ρ⁰ V_b ∇W_ib` over fluid, walls and skeletons, fixed over the solve.
+    total_grad: Vec<Vector<D>>,
+    /// `m_i a_i` of the current iterate.
+    mass_accel: Vec<Vector<D>>,
     walls: SampleRows,
     /// `h_i = Σ_b (V_b/ρ⁰) ‖∇W_ib‖` over the walls per fluid particle, for the wall rows' diagonal bound.
     sample_gradient_norm: Vec<Real>,
@@ -297,7 +301,7 @@ fn sweep_rows<const D: usize>(
     fluid: &FluidView<'_, D>,
     set: &StaticSamples<'_, D>,
     rows: &mut SampleRows,
-    accel: &[Vector<D>],
+    mass_accel: &[Vector<D>],
     dt: Real,
     omega: Real,
     pressure: &mut [Real],
@@ -319,7 +323,7 @@ fn sweep_rows<const D: usize>(
             }
             let mut ap = 0.0;
             for (i, grad) in list.gradients(b) {
-                ap -= fluid.mass[i] * accel[i].dot(&grad);
+                ap -= mass_accel[i].dot(&grad);
             }
             ap *= dt2;
             let e = (ap - source[b]) / rho0;
@@ -442,6 +446,8 @@ pub fn solve<const D: usize>(
     work.error.resize(n, 0.0);
     work.p_over_rho2.resize(n, 0.0);
     work.boundary_grad.resize(n, Vector::<D>::zeros());
+    work.total_grad.resize(n, Vector::<D>::zeros());
+    work.mass_accel.resize(n, Vector::<D>::zeros());
     let dt2 = dt * dt;
     let v = fluid.velocity;
 
@@ -451,8 +457,9 @@ pub fn solve<const D: usize>(
         .par_iter_mut()
         .zip(work.diagonal.par_iter_mut())
         .zip(work.boundary_grad.par_iter_mut())
+        .zip(work.total_grad.par_iter_mut())
         .enumerate()
-        .for_each(|(i, ((s, a_ii), bg))| {
+        .for_each(|(i, (((s, a_ii), bg), tg))| {
             let mut div = 0.0;
             let mut g = Vector::<D>::zeros();
             let mut g2 = 0.0;
@@ -474,6 +481,7 @@ pub fn solve<const D: usize>(
                 }
             }
             *bg = gb;
+            *tg = g + gb;
             let rho = fluid.density[i];
             *s = (rho0 - rho).max(-settings.max_correction * rho0) - dt * div;
             *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
@@ -517,16 +525,22 @@ pub fn solve<const D: usize>(
             &mut work.accel,
         );
         let accel = &work.accel;
-        let (source, diagonal, boundary_grad) = (&work.source, &work.diagonal, &work.boundary_grad);
+        work.mass_accel
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, ma)| *ma = accel[i] * fluid.mass[i]);
+        let mass_accel = &work.mass_accel;
+        let (source, diagonal, total_grad) = (&work.source, &work.diagonal, &work.total_grad);
+        // `Σ_j m_j (a_i − a_j)·∇W_ij + a_i·Σ_b ρ⁰ V_b ∇W_ib = a_i·G_i − Σ_j m_j a_j·∇W_ij`: one gathered vector
+        // per pair.
         p.par_iter_mut()
             .zip(work.error.par_iter_mut())
             .enumerate()
             .for_each(|(i, (pi, err))| {
-                let mut ap = 0.0;
+                let mut ap = accel[i].dot(&total_grad[i]);
                 for (j, grad) in fluid.fluid.gradients(i) {
-                    ap += fluid.mass[j] * (accel[i] - accel[j]).dot(&grad);
+                    ap -= mass_accel[j].dot(&grad);
                 }
-                ap += accel[i].dot(&boundary_grad[i]);
                 ap *= dt2;
                 // Predicted relative density error with the current pressures; rarefaction with p = 0 is no error.
                 let e = (ap - source[i]) / rho0;
@@ -541,7 +555,7 @@ pub fn solve<const D: usize>(
             fluid,
             &fluid.walls,
             &mut work.walls,
-            accel,
+            mass_accel,
             dt,
             settings.omega,
             wall_p,

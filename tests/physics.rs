@@ -99,7 +99,7 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 // tolerance · L / Δt. With μ = 1 Pa·s and tolerance 1e-6 the peak speed falls to 3.4e-4 √(gL) after 8 s
 // (water_column_study); with these default settings it stays at 0.17 m/s (2D, 1 s) and 0.10 m/s (3D, 0.5 s) against a
 // limit of 1e-3 √(gL) ≈ 1.7e-3 m/s (run with `--ignored`, 2026-12-13; again 2026-12-16 with the f32 kernel caches and
-// `max_correction`: 0.22 m/s 2D, 0.10 m/s 3D; and after the session-9 solver changes: 0.187 m/s 2D, 0.104 m/s 3D).
+// `max_correction`: 0.22 m/s 2D, 0.10 m/s 3D; after the session-9 solver changes: 0.187 m/s 2D, 0.104 m/s 3D; after session 10's: 0.171 m/s 2D, 0.109 m/s 3D).
 // Kept as the acceptance test of the fix.
 #[test]
 #[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]

@@ -484,7 +484,7 @@ pub fn solve<const D: usize>(
             *tg = g + gb;
             let rho = fluid.density[i];
             *s = (rho0 - rho).max(-settings.max_correction * rho0) - dt * div;
-            *a_ii = -dt2 / (rho * rho) * ((g + gb).norm_squared() + fluid.mass[i] * g2);
+            *a_ii = -dt2 / (rho * rho) * (tg.norm_squared() + fluid.mass[i] * g2);
         });
     if fluid.solids.eligible.is_some_and(|e| e.iter().any(|&x| x)) {
         add_pore_pressure_diagonal(fluid, dt, &mut work.pore_weight, &mut work.diagonal);

@@ -34,7 +34,14 @@
 //! own, `analysis`; lines elsewhere (such as `overlay/seepage_line`, in scene coordinates) are drawn over the
 //! particles (in 3D scenes: in a 2D view `overlays` next to them). Spatial views keep a 1:1 aspect ratio, so give
 //! curves comparable units on both axes (dimensionless, say). Study scalars outside `solver/` get a time series
-//! view `study scalars`. The blueprint is re-sent when a case starts or gains such content, so no view stays empty.
+//! view `study scalars`.
+//!
+//! **When the blueprint is sent.** Streaming live to a viewer, it is re-sent whenever a case starts or gains such
+//! content, so no view stays empty while the run goes on. Into a file it is written once, by
+//! [`Recorder::close`] (which every study exit path calls, the unstable one included): each blueprint holds every
+//! case so far, so re-sending it per case grows the file (and the Rerun SDK's in-memory index of the file's
+//! chunks, kept until the footer is written) with the square of the number of cases; a 585-case stability sweep
+//! ran out of 24 GB that way.
 
 use crate::math::{Real, Vector};
 use crate::run::Observer;
@@ -247,6 +254,38 @@ impl CaseLayout {
     }
 }
 
+/// The viewer layout of all cases so far, and whether the stream has seen its latest version.
+#[derive(Debug, Default)]
+struct Layout {
+    cases: Vec<CaseLayout>,
+    unsent: bool,
+}
+
+impl Layout {
+    /// The blueprint: the one case's layout, or a tab per case.
+    fn blueprint(&self) -> Blueprint {
+        if self.cases.len() == 1 {
+            Blueprint::new(self.cases[0].container())
+        } else {
+            Blueprint::new(Tabs::new(self.cases.iter().map(|c| c.container().into())))
+        }
+    }
+
+    /// Sends the blueprint to `rec`, making it the active and default one.
+    fn send(&mut self, rec: &RecordingStream) -> anyhow::Result<()> {
+        self.unsent = false;
+        self.blueprint()
+            .send(
+                rec,
+                BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .context("sending the blueprint")
+    }
+}
+
 /// The frame clock: frames are due at `origin + k · interval`.
 #[derive(Clone, Copy, Debug)]
 struct FrameClock {
@@ -265,7 +304,9 @@ pub struct Recorder {
     frame_interval: Real,
     clock: Option<FrameClock>,
     /// Cases seen so far, for the blueprint (a mutex because overlays are logged through `&self`).
-    layout: Mutex<Vec<CaseLayout>>,
+    layout: Mutex<Layout>,
+    /// Streaming to a live viewer: re-send the blueprint whenever it changes (a file gets it once, at `close`).
+    live: bool,
     /// What a failed flush is about.
     flush_context: String,
 }
@@ -321,7 +362,8 @@ impl Recorder {
             prefix: String::new(),
             frame_interval: 1.0 / 60.0,
             clock: None,
-            layout: Mutex::new(Vec::new()),
+            layout: Mutex::new(Layout::default()),
+            live: matches!(target, RrdTarget::Connect(_)),
             flush_context,
         })
     }
@@ -441,25 +483,41 @@ impl Recorder {
         Ok(())
     }
 
-    /// Flushes everything and closes the stream; only then is an `.rrd` file complete (its footer written).
-    /// Later calls do nothing; later logging is ignored.
+    /// Writes the blueprint if the stream has not seen its latest version, flushes everything and closes the
+    /// stream; only then is an `.rrd` file complete (its blueprint and footer written). Later calls do nothing;
+    /// later logging is ignored.
     pub fn close(&mut self) -> anyhow::Result<()> {
         let Some(rec) = self.stream.take() else {
             return Ok(());
         };
-        let flushed = rec.flush_blocking();
+        let sent = self.send_pending_blueprint(&rec);
+        let flushed = rec
+            .flush_blocking()
+            .with_context(|| self.flush_context.clone());
         // Dropping the sink (even if a study still holds a clone of the stream) writes the footer.
         rec.disconnect();
         drop(rec);
-        flushed.with_context(|| self.flush_context.clone())
+        sent.and(flushed)
     }
 
-    /// Applies `change` to the current case's layout and re-sends the blueprint if that changed anything.
+    /// Sends the blueprint to `rec` if it has not seen the latest version.
+    fn send_pending_blueprint(&self, rec: &RecordingStream) -> anyhow::Result<()> {
+        let mut layout = self.layout.lock().unwrap_or_else(|e| e.into_inner());
+        if layout.unsent {
+            layout.send(rec)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Applies `change` to the current case's layout; if that changed anything, re-sends the blueprint to a live
+    /// viewer, or marks it for [`Recorder::close`] (see the module docs, "When the blueprint is sent").
     fn update_layout(&self, change: impl FnOnce(&mut CaseLayout)) -> anyhow::Result<()> {
         let Some(rec) = &self.stream else {
             return Ok(());
         };
-        let mut cases = self.layout.lock().unwrap_or_else(|e| e.into_inner());
+        let mut layout = self.layout.lock().unwrap_or_else(|e| e.into_inner());
+        let cases = &mut layout.cases;
         let (index, is_new) = match cases.iter().position(|c| c.prefix == self.prefix) {
             Some(i) => (i, false),
             None => {
@@ -472,20 +530,12 @@ impl Recorder {
         if !is_new && cases[index] == before {
             return Ok(());
         }
-        let blueprint = if cases.len() == 1 {
-            Blueprint::new(cases[0].container())
+        if self.live {
+            layout.send(rec)
         } else {
-            Blueprint::new(Tabs::new(cases.iter().map(|c| c.container().into())))
-        };
-        blueprint
-            .send(
-                rec,
-                BlueprintActivation {
-                    make_active: true,
-                    make_default: true,
-                },
-            )
-            .context("sending the blueprint")
+            layout.unsent = true;
+            Ok(())
+        }
     }
 
     /// Logs the fluid (and the porous solid) particles of `sim` at the current time. The fluid is coloured by the
@@ -806,6 +856,46 @@ mod tests {
         let len = std::fs::metadata(&path).unwrap().len();
         assert!(len > 1000, "recording is only {len} bytes");
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Blueprint messages a file-mode recorder of `cases` cases sends before `close`, and at `close`.
+    fn blueprint_messages(cases: usize) -> (usize, usize) {
+        let (stream, storage) = RecordingStreamBuilder::new("porous_sph_test")
+            .memory()
+            .unwrap();
+        let mut rec = Recorder::new("unused", &RrdTarget::None).unwrap();
+        rec.stream = Some(stream);
+        let count = |messages: Vec<rerun::log::LogMsg>| {
+            messages
+                .iter()
+                .filter(|m| m.store_id().kind() == rerun::StoreKind::Blueprint)
+                .count()
+        };
+        for k in 0..cases {
+            rec.set_case(&format!("case_{k}"), 0.0);
+            rec.update_layout(|c| c.dim = Some(2)).unwrap();
+            rec.update_layout(|c| c.analysis_lines = true).unwrap();
+        }
+        let before_close = count(storage.take());
+        // What `close` sends before it disconnects (which hands the memory sink's messages to another sink).
+        rec.send_pending_blueprint(rec.stream().unwrap()).unwrap();
+        (before_close, count(storage.take()))
+    }
+
+    #[test]
+    fn a_file_gets_one_blueprint_of_all_cases_at_close() {
+        // Re-sent per case, each blueprint holding every case so far, the blueprint grew with the square of the
+        // number of cases (94 % of a 73-case stability recording, 205 of 218 MB, and out of memory at 585).
+        let (before, few) = blueprint_messages(10);
+        assert_eq!(before, 0, "blueprint sent before close");
+        assert!(few > 0, "no blueprint written at close");
+        let (before, many) = blueprint_messages(40);
+        assert_eq!(before, 0, "blueprint sent before close");
+        // One blueprint of 40 tabs is about 4× one of 10, not 16× as a re-send per case gives.
+        assert!(
+            many <= 6 * few,
+            "blueprint messages for 40 cases {many} vs 10 cases {few}: not linear"
+        );
     }
 
     #[test]

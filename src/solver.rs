@@ -273,6 +273,8 @@ pub struct Simulation<const D: usize> {
     elastic_ms: Real,
     /// Inflows and drains.
     sources: Sources<D>,
+    /// What sampling the scene revealed that a user may not expect ([`scene::fluid_block_gaps`]).
+    scene_warnings: Vec<String>,
     /// The id the next fluid particle added by an inflow gets.
     next_fluid_id: u32,
     time: Real,
@@ -560,6 +562,7 @@ impl<const D: usize> Simulation<D> {
             phase_density: Vec::new(),
             pore_packing: density::PorePacking::new(&kernel, r),
             sources: Sources::new(scene, mass),
+            scene_warnings: scene::fluid_block_gaps(scene),
             next_fluid_id: sample.position.len() as u32,
             time: 0.0,
             step: 0,
@@ -603,6 +606,7 @@ impl<const D: usize> Simulation<D> {
 
     /// Things in the scene that will not behave as a user may expect, one sentence each (empty if none).
     ///
+    /// A fluid block whose extent is not a whole number of spacings leaves a gap ([`scene::fluid_block_gaps`]).
     /// A porous body with `φ < (2r / 0.75 H)^D` (0.444 in 2D, 0.296 in 3D at H = 4r) has under-resolved pore
     /// water (see the comment below).
     pub fn warnings(&self) -> Vec<String> {
@@ -634,6 +638,7 @@ impl<const D: usize> Simulation<D> {
                 )
             })
             .chain(passable)
+            .chain(self.scene_warnings.iter().cloned())
             .collect()
     }
 

@@ -163,6 +163,8 @@ pub struct Study {
     checks: Vec<Check>,
     unstable: bool,
     runs: Vec<RunRecord>,
+    /// Scene warnings already printed (each is printed once per study, at the first case that has it).
+    warned: std::collections::HashSet<String>,
 }
 
 /// One row of `runs.csv`: what a case's simulation cost (the study's own timing table).
@@ -273,6 +275,7 @@ impl Study {
                 checks: Vec::new(),
                 unstable: false,
                 runs: Vec::new(),
+                warned: Default::default(),
             },
             config,
         ))
@@ -507,6 +510,11 @@ impl Study {
             sim.solid().len(),
             sim.boundary().len()
         );
+        for w in sim.warnings() {
+            if self.warned.insert(w.clone()) {
+                println!("{}: case {case}: warning: {w}", self.name);
+            }
+        }
         self.recorder.set_case(case, 1.0 / 30.0);
         self.tables.set_case(case);
         let started = std::time::Instant::now();

@@ -161,6 +161,35 @@ pub fn wall_offset<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
     0.5 * (lo + hi)
 }
 
+/// Unfilled gaps left by fluid blocks whose extent is not a whole number of spacings `2r`: the lattice starts at
+/// `min` and stops at the last whole spacing, so a remainder of `(max − min) mod 2r` stays empty at the `max`
+/// side. Against a wall the water flows into that gap when the simulation starts (a block of 0.25 m at r = 1 cm
+/// fills 0.24 m and spreads by 4 %), which disturbs a scene meant to start at rest. One sentence per block and
+/// axis whose gap is at least half a particle radius.
+pub fn fluid_block_gaps(scene: &Scene) -> Vec<String> {
+    const AXES: [&str; 3] = ["x", "y", "z"];
+    let s = 2.0 * scene.particle_radius;
+    let mut out = Vec::new();
+    for (k, b) in scene.fluid_blocks.iter().enumerate() {
+        for (d, axis) in AXES.iter().enumerate().take(b.min.len().min(b.max.len())) {
+            let extent = b.max[d] - b.min[d];
+            let count = ((extent / s) + 1e-6).floor().max(0.0);
+            let gap = extent - count * s;
+            if count > 0.0 && gap >= 0.25 * s {
+                out.push(format!(
+                    "fluid_blocks[{k}]: the {axis} extent {extent} m is not a whole number of spacings 2r = {s} m: \
+                     {count} particles fill {:.6} m and leave {gap:.6} m empty at the max side (the water flows \
+                     into that gap at the start); use an extent of {:.6} or {:.6} m",
+                    count * s,
+                    count * s,
+                    (count + 1.0) * s,
+                ));
+            }
+        }
+    }
+    out
+}
+
 /// Fluid particles of all blocks, in block order.
 pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
     let mut out = FluidSample::default();
@@ -381,6 +410,26 @@ mod tests {
         // Independent lattice sums (numpy, cubic spline with H = 4r) at φ = 0.4.
         assert!((pore_lattice_sum(&k3, r, 0.4) - 0.4456).abs() < 1e-3);
         assert!((pore_lattice_sum(&k2, r, 0.4) - 0.4877).abs() < 1e-3);
+    }
+
+    #[test]
+    fn fluid_blocks_that_do_not_fill_whole_spacings_are_reported() {
+        let scene = |max_x: Real| {
+            Scene::from_json(&format!(
+                r#"{{"dim": 2, "particle_radius": 0.01, "end_time": 0.1,
+                "fluid_blocks": [{{"min": [0, 0], "max": [{max_x}, 0.5]}}],
+                "boundaries": [{{"tank": {{"min": [0, 0], "max": [0.3, 0.8], "open_top": true}}}}]}}"#
+            ))
+            .unwrap()
+        };
+        // 0.25 m at 2r = 0.02 m: 12 particles fill 0.24 m, 1 cm stays empty (the water column study's quick case).
+        let gaps = fluid_block_gaps(&scene(0.25));
+        assert_eq!(gaps.len(), 1, "{gaps:?}");
+        assert!(gaps[0].contains("fluid_blocks[0]") && gaps[0].contains("x extent"));
+        // Whole spacings (within rounding) and a remainder below half a radius are not reported.
+        assert!(fluid_block_gaps(&scene(0.24)).is_empty());
+        assert!(fluid_block_gaps(&scene(0.244)).is_empty());
+        assert_eq!(fluid_block_gaps(&scene(0.246)).len(), 1);
     }
 
     #[test]

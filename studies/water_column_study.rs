@@ -4,7 +4,8 @@
 //!     `p = ρ g depth` (RMS error ≤ 3 % of `ρ g L`, leaving out `2H` at the top and bottom, where the kernel
 //!     support is cut by the free surface and the floor), the average density error must stay within the pressure
 //!     solver tolerance, and the water must stay at rest (largest speed ≤ 1e-3 √(g L)).
-//! (b) **Collapsing column** (Martin & Moyce 1952): a column of width `a = column_width` and height
+//! (b) **Collapsing column** (Martin & Moyce 1952): a column of width `a` (`column_width`, rounded down to
+//!     whole particle spacings, as the lattice fills it) and height
 //!     `column_height` (2a in the experiment) released in a tank; the surge front `Z = z/a` against
 //!     `T = t √(2g/a)` must lie within 10 % of the measured data for `T ≤ 3.5`. The experiment's gate took time to
 //!     open, so a constant time shift `|ΔT| ≤ 0.2` is fitted and reported.
@@ -97,6 +98,16 @@ impl Default for Config {
     }
 }
 
+impl Config {
+    /// The column width the lattice fills: `column_width` rounded down to whole spacings `2r` (the quick case's
+    /// 0.25 m at r = 1 cm fills 0.24 m). The hydrostatic tank is this wide, so the column starts touching both
+    /// walls instead of spreading into a gap, and the collapsing column's `a` is the width actually released.
+    fn sampled_width(&self) -> Real {
+        let s = 2.0 * self.particle_radius;
+        ((self.column_width / s) + 1e-6).floor() * s
+    }
+}
+
 impl StudyConfig for Config {
     fn quick() -> Self {
         Self {
@@ -135,7 +146,7 @@ impl StudyConfig for Config {
 /// A tank `[0, length] × [0, width] × [0, height]` (2D: no middle axis) with a fluid block at the origin.
 fn scene(c: &Config, tank_length: Real, end_time: Real, viscosity: Real, tolerance: Real) -> Scene {
     let d = c.dim;
-    let mut block_max = vec![c.column_width; d];
+    let mut block_max = vec![c.sampled_width(); d];
     block_max[d - 1] = c.column_height;
     let mut tank_max = block_max.clone();
     tank_max[0] = tank_length;
@@ -205,7 +216,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let case = "hydrostatic";
     let scene = scene(
         c,
-        c.column_width,
+        c.sampled_width(),
         c.settle_time,
         c.rest_viscosity,
         c.rest_pressure_tolerance,
@@ -328,7 +339,7 @@ fn front_at(samples: &[(Real, Real)], t: Real) -> Real {
 
 fn dam_break<const D: usize>(study: &mut Study, c: &Config) {
     let case = "dam_break";
-    let a = c.column_width;
+    let a = c.sampled_width();
     let g = 9.81;
     let time_unit = (a / (2.0 * g)).sqrt();
     let end = (T_MAX + SHIFT_LIMIT + 0.05) * time_unit;

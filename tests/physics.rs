@@ -94,13 +94,24 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
     );
 }
 
-// Known failure, tracked in issue 2. The square sampling lattice rearranges under its own weight (kinetic energy
-// grows from ~1e-4 to ~0.1 J/m in 0.25 s, then stays), and each pressure solve leaves velocity noise of about
-// tolerance · L / Δt. With μ = 1 Pa·s and tolerance 1e-6 the peak speed falls to 3.4e-4 √(gL) after 8 s
-// (water_column_study); with these default settings it stays at 0.17 m/s (2D, 1 s) and 0.10 m/s (3D, 0.5 s) against a
-// limit of 1e-3 √(gL) ≈ 1.7e-3 m/s (run with `--ignored`, 2026-12-13; again 2026-12-16 with the f32 kernel caches and
-// `max_correction`: 0.22 m/s 2D, 0.10 m/s 3D; after the session-9 solver changes: 0.187 m/s 2D, 0.104 m/s 3D; after session 10's: 0.171 m/s 2D, 0.109 m/s 3D).
-// Kept as the acceptance test of the fix.
+// Known failure, tracked in issue 2: at default settings resting water keeps 0.1-0.2 m/s of noise (2D 0.171 m/s
+// at 1 s, 3D 0.109 m/s at 0.5 s on the session-10 code, against 1e-3 √(gL) ≈ 1.7e-3 m/s). Kept as the acceptance
+// test of the fix. Diagnosis (session 11, scratch runs of this 2D scene):
+// - The compressed square lattice is linearly unstable in this discretisation. Linearised at uniform pressure p,
+//   the symmetric pressure force gives a particle displaced by δ e^{ik·x} the stiffness
+//   −(2 p m/ρ²) Σ_j (1 − cos k·x_j) ∇∇W(x_j). The density constraint does not see the mode k = (π/Δx, 0), in
+//   which alternate columns slide vertically against each other, and for the cubic spline at H = 2Δx the
+//   tangential term W'/r < 0 of the left and right neighbours outweighs the diagonals: −0.21 σ/h⁴ (W = σ w(r/h),
+//   h = Δx), a growth rate of about 38 /s at the bottom of this 0.3 m column (e-fold 26 ms). Measured: the kinetic energy doubles every ~30 ms from 1.6e-4 J/m and saturates at
+//   ~0.1 J/m by 0.3 s, seeded at the bottom corners, the same with pressure tolerance 1e-5 or 1e-6, without the
+//   density-error part of the source, without viscosity and in a closed, full box (no free surface).
+// - Velocities zeroed after every step keep the lattice (7e-5 m drift in 1 s): it is an equilibrium, an unstable
+//   one; released, it goes unstable within 0.2 s.
+// - The hexagonal lattice is linearly stable (smallest stiffness ≥ 0 over the Brillouin zone), but a hexagonal
+//   block against square-sampled walls starts out of equilibrium (0.6 J/m released at once). Naive particle
+//   shifting (δx = −A Δx² ∇C after the position update, A = 0.01) made it worse (8 J/m in a closed box): the shift
+//   becomes a density error that the next pressure solve turns into velocity.
+// - The energy released stays as noise: at this spacing water's own viscosity damps it over ~400 s.
 #[test]
 #[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]
 fn a_box_of_water_at_rest_stays_at_rest_2d() {

@@ -112,6 +112,14 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 //   shifting (δx = −A Δx² ∇C after the position update, A = 0.01) made it worse (8 J/m in a closed box): the shift
 //   becomes a density error that the next pressure solve turns into velocity.
 // - The energy released stays as noise: at this spacing water's own viscosity damps it over ~400 s.
+// - The default tolerance alone gives the same noise: settled for 4 s with μ = 1 Pa·s and tolerance 1e-6 (largest
+//   speed 1e-2 m/s), then run on with the defaults (μ = 0.01 Pa·s, 5e-4), this box is back at 0.2 J/m and
+//   0.16-0.19 m/s within 0.5 s: each solve leaves ~4e-4 average compression that the next turns into velocity,
+//   and nothing dissipates it. So resting water at default settings needs a velocity-noise remedy (a
+//   divergence-free solve as in DFSPH, or a much smaller default tolerance) as well as a stable lattice (the
+//   Wendland C2 kernel at H = 4r makes the square lattice linearly stable; in a closed box at tolerance 1e-6 it
+//   kept the lattice within 1 % of a spacing over 0.3 s, 2.4e-3 J/m, against 25 % and 0.1 J/m with the cubic
+//   spline, but the issue fixes the cubic spline).
 #[test]
 #[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]
 fn a_box_of_water_at_rest_stays_at_rest_2d() {

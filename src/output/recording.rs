@@ -37,11 +37,12 @@
 //! view `study scalars`.
 //!
 //! **When the blueprint is sent.** Streaming live to a viewer, it is re-sent whenever a case starts or gains such
-//! content, so no view stays empty while the run goes on. Into a file it is written once, by
-//! [`Recorder::close`] (which every study exit path calls, the unstable one included): each blueprint holds every
-//! case so far, so re-sending it per case grows the file (and the Rerun SDK's in-memory index of the file's
-//! chunks, kept until the footer is written) with the square of the number of cases; a 585-case stability sweep
-//! ran out of 24 GB that way.
+//! content, so no view stays empty while the run goes on. Into a file it is written as the first case takes
+//! shape (so a one-case run that is killed still has its layout) and then once more, by [`Recorder::close`]
+//! (which every study exit path calls, the unstable one included), if later cases changed it: each blueprint
+//! holds every case so far, so re-sending it per case grows the file (and the Rerun SDK's in-memory index of the
+//! file's chunks, kept until the footer is written) with the square of the number of cases; a 585-case stability
+//! sweep ran out of 24 GB that way.
 
 use crate::math::{Real, Vector};
 use crate::run::Observer;
@@ -305,7 +306,8 @@ pub struct Recorder {
     clock: Option<FrameClock>,
     /// Cases seen so far, for the blueprint (a mutex because overlays are logged through `&self`).
     layout: Mutex<Layout>,
-    /// Streaming to a live viewer: re-send the blueprint whenever it changes (a file gets it once, at `close`).
+    /// Streaming to a live viewer: re-send the blueprint whenever it changes (a file gets the first case's, then
+    /// the final one at `close`).
     live: bool,
     /// What a failed flush is about.
     flush_context: String,
@@ -530,7 +532,7 @@ impl Recorder {
         if !is_new && cases[index] == before {
             return Ok(());
         }
-        if self.live {
+        if self.live || layout.cases.len() == 1 {
             layout.send(rec)
         } else {
             layout.unsent = true;
@@ -858,7 +860,8 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 
-    /// Blueprint messages a file-mode recorder of `cases` cases sends before `close`, and at `close`.
+    /// Blueprint messages a file-mode recorder of `cases` cases sends before `close` (only the first case's), and
+    /// at `close`.
     fn blueprint_messages(cases: usize) -> (usize, usize) {
         let (stream, storage) = RecordingStreamBuilder::new("porous_sph_test")
             .memory()
@@ -883,14 +886,20 @@ mod tests {
     }
 
     #[test]
-    fn a_file_gets_one_blueprint_of_all_cases_at_close() {
+    fn a_file_gets_the_first_case_blueprint_and_one_of_all_cases_at_close() {
         // Re-sent per case, each blueprint holding every case so far, the blueprint grew with the square of the
-        // number of cases (94 % of a 73-case stability recording, 205 of 218 MB, and out of memory at 585).
-        let (before, few) = blueprint_messages(10);
-        assert_eq!(before, 0, "blueprint sent before close");
+        // number of cases (193 of the 205 MB of a 73-case stability recording, and out of memory at 585 cases).
+        let (first_case, few) = blueprint_messages(10);
+        assert!(
+            first_case > 0,
+            "the first case's blueprint is not written as it takes shape"
+        );
         assert!(few > 0, "no blueprint written at close");
         let (before, many) = blueprint_messages(40);
-        assert_eq!(before, 0, "blueprint sent before close");
+        assert_eq!(
+            before, first_case,
+            "blueprints sent before close grow with the number of cases"
+        );
         // One blueprint of 40 tabs is about 4× one of 10, not 16× as a re-send per case gives.
         assert!(
             many <= 6 * few,

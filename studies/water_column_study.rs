@@ -13,8 +13,8 @@
 use porous_sph::math::{max_along, Real};
 use porous_sph::run::Observer;
 use porous_sph::scene::{
-    Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape, TimeStep,
-    VelocitySolverSettings,
+    lattice_count, Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, TankShape,
+    TimeStep, VelocitySolverSettings,
 };
 use porous_sph::solver::{Simulation, StepStats};
 use porous_sph::study::{require_dim, require_parts, require_positive, Study, StudyConfig};
@@ -103,8 +103,8 @@ impl Config {
     /// 0.25 m at r = 1 cm fills 0.24 m). The hydrostatic tank is this wide, so the column starts touching both
     /// walls instead of spreading into a gap, and the collapsing column's `a` is the width actually released.
     fn sampled_width(&self) -> Real {
-        let s = 2.0 * self.particle_radius;
-        ((self.column_width / s) + 1e-6).floor() * s
+        let r = self.particle_radius;
+        lattice_count(self.column_width, r) as Real * 2.0 * r
     }
 }
 

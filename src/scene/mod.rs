@@ -17,8 +17,8 @@ mod sampling;
 mod validate;
 
 pub use sampling::{
-    fluid_block_gaps, lattice_volume, pore_lattice_sum, sample_boundaries, sample_fluid,
-    sample_solids, wall_offset, FluidSample, SolidSample, BOUNDARY_LAYERS,
+    fluid_block_gaps, lattice_count, lattice_volume, pore_lattice_sum, sample_boundaries,
+    sample_fluid, sample_solids, wall_offset, FluidSample, SolidSample, BOUNDARY_LAYERS,
 };
 
 use crate::math::Real;

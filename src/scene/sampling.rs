@@ -38,6 +38,11 @@ fn lattice<const D: usize>(lo: &[Real], hi: &[Real], r: Real, mut f: impl FnMut(
     indexed_lattice::<D>(lo, hi, r, |x, _| f(x));
 }
 
+/// Lattice points along an extent `extent` at particle radius `r`: the whole spacings `2r` in it (within rounding).
+pub fn lattice_count(extent: Real, r: Real) -> usize {
+    ((extent / (2.0 * r)) + 1e-6).floor().max(0.0) as usize
+}
+
 /// [`lattice`], also passing the lattice index `k` of each point.
 fn indexed_lattice<const D: usize>(
     lo: &[Real],
@@ -47,7 +52,7 @@ fn indexed_lattice<const D: usize>(
 ) {
     let s = 2.0 * r;
     let counts: Vec<i64> = (0..D)
-        .map(|d| (((hi[d] - lo[d]) / s) + 1e-6).floor().max(0.0) as i64)
+        .map(|d| lattice_count(hi[d] - lo[d], r) as i64)
         .collect();
     if counts.contains(&0) {
         return;
@@ -173,16 +178,15 @@ pub fn fluid_block_gaps(scene: &Scene) -> Vec<String> {
     for (k, b) in scene.fluid_blocks.iter().enumerate() {
         for (d, axis) in AXES.iter().enumerate().take(b.min.len().min(b.max.len())) {
             let extent = b.max[d] - b.min[d];
-            let count = ((extent / s) + 1e-6).floor().max(0.0);
-            let gap = extent - count * s;
-            if count > 0.0 && gap >= 0.25 * s {
+            let count = lattice_count(extent, scene.particle_radius);
+            let filled = count as Real * s;
+            let gap = extent - filled;
+            if count > 0 && gap >= 0.25 * s {
                 out.push(format!(
                     "fluid_blocks[{k}]: the {axis} extent {extent} m is not a whole number of spacings 2r = {s} m: \
-                     {count} particles fill {:.6} m and leave {gap:.6} m empty at the max side (the water flows \
-                     into that gap at the start); use an extent of {:.6} or {:.6} m",
-                    count * s,
-                    count * s,
-                    (count + 1.0) * s,
+                     {count} particles fill {filled:.6} m and leave {gap:.6} m empty at the max side (the water \
+                     flows into that gap at the start); use an extent of {filled:.6} or {:.6} m",
+                    filled + s,
                 ));
             }
         }

@@ -95,7 +95,8 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 }
 
 // Known failure, tracked in issue 2: at default settings resting water keeps 0.1-0.2 m/s of noise (2D 0.171 m/s
-// at 1 s, 3D 0.109 m/s at 0.5 s on the session-10 code, against 1e-3 √(gL) ≈ 1.7e-3 m/s). Kept as the acceptance
+// at 1 s, 3D 0.109 m/s at 0.5 s on the session-10 code; re-run with `--ignored` on the session-11 code: 0.1705 and
+// 0.1085 m/s, against 1e-3 √(gL) ≈ 1.7e-3 / 1.5e-3 m/s). Kept as the acceptance
 // test of the fix. Diagnosis (session 11, scratch runs of this 2D scene):
 // - The compressed square lattice is linearly unstable in this discretisation. Linearised at uniform pressure p,
 //   the symmetric pressure force gives a particle displaced by δ e^{ik·x} the stiffness

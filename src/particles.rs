@@ -43,6 +43,8 @@ pub struct FluidParticles<const D: usize> {
     pub density: Vec<Real>,
     /// Pressures from the last pressure solve (the warm start of the next one).
     pub pressure: Vec<Real>,
+    /// Pressures of the last divergence-free solve (its warm start; zero unless the scene enables it).
+    pub divergence_pressure: Vec<Real>,
     /// Velocity change of the last implicit velocity solve (its warm start `v^n + Δv^{n−1}`, MODEL.md step 4).
     pub implicit_dv: Vec<Vector<D>>,
 }
@@ -74,6 +76,7 @@ impl<const D: usize> FluidParticles<D> {
         self.mass.push(mass);
         self.density.push(rest_density);
         self.pressure.push(pressure);
+        self.divergence_pressure.push(0.0);
         self.implicit_dv.push(Vector::<D>::zeros());
     }
 
@@ -95,6 +98,7 @@ impl<const D: usize> FluidParticles<D> {
         apply(&mut self.mass, order);
         apply(&mut self.density, order);
         apply(&mut self.pressure, order);
+        apply(&mut self.divergence_pressure, order);
         apply(&mut self.implicit_dv, order);
     }
 
@@ -109,7 +113,7 @@ impl<const D: usize> FluidParticles<D> {
 
     /// Bytes held by the particle arrays.
     pub fn heap_bytes(&self) -> usize {
-        self.len() * (4 + 3 * std::mem::size_of::<Vector<D>>() + 3 * 8)
+        self.len() * (4 + 3 * std::mem::size_of::<Vector<D>>() + 4 * 8)
     }
 }
 

@@ -69,6 +69,8 @@ pub struct StepStats {
     pub dt: Real,
     /// Pressure solve.
     pub pressure: pressure::PressureStats,
+    /// Divergence-free solve (`None` unless the scene sets `pressure_solver.divergence_tolerance`).
+    pub divergence: Option<pressure::PressureStats>,
     /// Implicit velocity solve (`None` when the scene has no implicit term).
     pub velocity: Option<implicit::CgStats>,
     /// `Σ ½ m v²` of the fluid and the rigid bodies after the step.
@@ -129,7 +131,7 @@ pub struct StepTiming {
     pub density_ms: Real,
     /// Implicit velocity solve (viscosity and coupling).
     pub velocity_ms: Real,
-    /// Pressure solve.
+    /// Pressure solves: the density solve and, if enabled, the divergence-free solve.
     pub pressure_ms: Real,
     /// Integration and statistics.
     pub integrate_ms: Real,
@@ -285,6 +287,9 @@ pub struct Simulation<const D: usize> {
     accel: Vec<Vector<D>>,
     cg_work: implicit::CgWorkspace<D>,
     pressure_work: pressure::PressureWorkspace<D>,
+    /// Wall and skeleton pressures of the last divergence-free solve (its warm start).
+    divergence_wall_pressure: Vec<Real>,
+    divergence_solid_pressure: Vec<Real>,
 }
 
 impl<const D: usize> Simulation<D> {
@@ -571,6 +576,8 @@ impl<const D: usize> Simulation<D> {
             accel: Vec::new(),
             cg_work: Default::default(),
             pressure_work: Default::default(),
+            divergence_wall_pressure: Vec::new(),
+            divergence_solid_pressure: Vec::new(),
         })
     }
 
@@ -1121,30 +1128,89 @@ impl<const D: usize> Simulation<D> {
         on_pool(|| self.solve_pressure_on_pool(dt))
     }
 
+    /// Part 2b, if the scene sets `pressure_solver.divergence_tolerance`: the divergence-free solve of DFSPH
+    /// (Bender & Koschier 2015) on the start-of-step velocities, `v ← v + Δt a_v` with the pressure accelerations
+    /// `a_v` (the force law of Eq. 5–7) that make `Dρ/Dt = 0` (see [`pressure::Target::Divergence`]). The density
+    /// solve of part 5 (MODEL.md Sec. 3.5) then corrects only the density error itself. It takes out the velocity
+    /// noise that a density solve stopped at its tolerance leaves behind: each such solve leaves up to the
+    /// tolerance of compression, which the next one turns into velocity, and without this solve nothing removes
+    /// that velocity again. It conserves momentum (the same antisymmetric pair forces as the density solve).
+    pub fn solve_divergence(&mut self, dt: Real) -> Option<pressure::PressureStats> {
+        on_pool(|| self.solve_divergence_on_pool(dt))
+    }
+
+    fn solve_divergence_on_pool(&mut self, dt: Real) -> Option<pressure::PressureStats> {
+        use rayon::prelude::*;
+        let tolerance = self.settings.pressure.divergence_tolerance?;
+        let mut wall_p = std::mem::take(&mut self.divergence_wall_pressure);
+        wall_p.resize(self.boundary.len(), 0.0);
+        let mut solid_p = std::mem::take(&mut self.divergence_solid_pressure);
+        solid_p.resize(self.solid.len(), 0.0);
+        let sets = [
+            std::mem::take(&mut self.fluid.divergence_pressure),
+            wall_p,
+            solid_p,
+        ];
+        let target = pressure::Target::Divergence { tolerance };
+        let (stats, [p, wall_p, solid_p]) = self.run_pressure_solve(dt, target, sets);
+        let accel = &self.accel;
+        self.fluid
+            .velocity
+            .par_iter_mut()
+            .zip(accel)
+            .for_each(|(v, a)| *v += *a * dt);
+        self.fluid.divergence_pressure = p;
+        self.divergence_wall_pressure = wall_p;
+        self.divergence_solid_pressure = solid_p;
+        Some(stats)
+    }
+
     fn solve_pressure_on_pool(&mut self, dt: Real) -> pressure::PressureStats {
-        // The solve writes these while it reads the rest of the state: move them out for its duration.
-        let mut p = std::mem::take(&mut self.fluid.pressure);
-        let mut wall_p = std::mem::take(&mut self.boundary.pressure);
-        let mut solid_p = std::mem::take(&mut self.solid.pressure);
-        let mut work = std::mem::take(&mut self.pressure_work);
-        let mut accel = std::mem::take(&mut self.accel);
-        accel.resize(self.fluid.len(), Vector::<D>::zeros());
-        let stats = pressure::solve(
-            &self.pressure_view(&self.v_star),
-            dt,
-            &self.settings.pressure,
-            &mut work,
-            &mut p,
-            &mut wall_p,
-            &mut solid_p,
-            &mut accel,
-        );
+        let sets = [
+            std::mem::take(&mut self.fluid.pressure),
+            std::mem::take(&mut self.boundary.pressure),
+            std::mem::take(&mut self.solid.pressure),
+        ];
+        let (stats, [p, wall_p, solid_p]) =
+            self.run_pressure_solve(dt, pressure::Target::Density, sets);
         self.fluid.pressure = p;
         self.boundary.pressure = wall_p;
         self.solid.pressure = solid_p;
+        stats
+    }
+
+    /// One pressure solve for `target` with the pressure sets `[fluid, walls, skeletons]` (warm starts, moved out
+    /// of the state because the solve writes them while it reads the rest), on the velocities `v*` (density solve)
+    /// or `v` (divergence solve). Leaves the fluid's pressure accelerations in `self.accel` and returns the
+    /// solved sets.
+    fn run_pressure_solve(
+        &mut self,
+        dt: Real,
+        target: pressure::Target,
+        mut sets: [Vec<Real>; 3],
+    ) -> (pressure::PressureStats, [Vec<Real>; 3]) {
+        let mut work = std::mem::take(&mut self.pressure_work);
+        let mut accel = std::mem::take(&mut self.accel);
+        accel.resize(self.fluid.len(), Vector::<D>::zeros());
+        let velocity = match target {
+            pressure::Target::Density => &self.v_star,
+            pressure::Target::Divergence { .. } => &self.fluid.velocity,
+        };
+        let [p, wall_p, solid_p] = &mut sets;
+        let stats = pressure::solve(
+            &self.pressure_view(velocity),
+            dt,
+            &self.settings.pressure,
+            target,
+            &mut work,
+            p,
+            wall_p,
+            solid_p,
+            &mut accel,
+        );
         self.pressure_work = work;
         self.accel = accel;
-        stats
+        (stats, sets)
     }
 
     /// What the fluid does to each porous body after the pressure solve: absorbed volume, saturation, Eq. 17
@@ -1377,6 +1443,8 @@ impl<const D: usize> Simulation<D> {
         let t1 = Instant::now();
         self.update_densities();
         let t2 = Instant::now();
+        let divergence = self.solve_divergence(dt);
+        let t2v = Instant::now();
         let velocity = self.solve_velocities(dt);
         let skeleton = self.elastic.as_mut().map(|e| {
             e.solve_skeleton_pressure(
@@ -1449,6 +1517,7 @@ impl<const D: usize> Simulation<D> {
             time: self.time,
             dt,
             pressure,
+            divergence,
             velocity,
             kinetic_energy,
             max_speed,
@@ -1467,8 +1536,8 @@ impl<const D: usize> Simulation<D> {
             timing: StepTiming {
                 neighbors_ms: ms(t0, t1),
                 density_ms: ms(t1, t2),
-                velocity_ms: ms(t2, t3),
-                pressure_ms: ms(t3, t4),
+                velocity_ms: ms(t2v, t3),
+                pressure_ms: ms(t2, t2v) + ms(t3, t4),
                 integrate_ms: ms(t4, t5),
                 porous_ms: self.porous_ms,
                 elastic_ms: self.elastic_ms,

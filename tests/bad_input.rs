@@ -88,6 +88,11 @@ fn malformed_scenes_are_rejected_with_exit_code_2() {
             variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"pressure_solver\": {\"min_iterations\": 50, \"max_iterations\": 10},"),
             "pressure_solver.min_iterations",
         ),
+        (
+            "zero_divergence_tolerance",
+            variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"pressure_solver\": {\"divergence_tolerance\": 0},"),
+            "pressure_solver.divergence_tolerance",
+        ),
         ("gravity_wrong_length", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"gravity\": [0, 0, -9.81],"), "gravity"),
         ("fluid_outside_tank", variant("\"max\": [0.2, 0.2]", "\"max\": [0.2, 0.6]"), "fluid_blocks[0]"),
         ("inverted_block", variant("\"max\": [0.2, 0.2]", "\"max\": [-0.2, 0.2]"), "fluid_blocks[0].max"),

@@ -1,6 +1,6 @@
 //! Conservation, rest, determinism and wall tightness of the fluid core.
 
-use porous_sph::math::Real;
+use porous_sph::math::{Real, Vector};
 use porous_sph::scene::Scene;
 use porous_sph::solver::Simulation;
 
@@ -168,4 +168,80 @@ fn results_are_identical_run_to_run_and_across_thread_counts() {
     assert!(a == b, "two runs with 2 threads differ");
     let c = final_state(1);
     assert!(a == c, "1 and 2 threads differ");
+}
+
+/// Predicted relative density change `Δt Σ_j m_j (v_i − v_j)·∇W_ij / ρ⁰` of each fluid particle of a scene without
+/// walls, computed here from the velocities and the cached kernel gradients.
+fn density_change(sim: &Simulation<2>, dt: Real) -> Vec<Real> {
+    let f = sim.fluid();
+    let list = sim.fluid_neighbors();
+    let rho0 = sim.settings().rest_density;
+    (0..f.len())
+        .map(|i| {
+            let div: Real = list
+                .gradients(i)
+                .map(|(j, g)| f.mass[j] * (f.velocity[i] - f.velocity[j]).dot(&g))
+                .sum();
+            dt * div / rho0
+        })
+        .collect()
+}
+
+#[test]
+fn the_divergence_free_solve_removes_compression_and_conserves_momentum() {
+    // A free blob of water (no walls, no gravity) with random velocities of ±0.5 m/s.
+    let tolerance = 1e-5;
+    let text = serde_json::json!({
+        "dim": 2, "particle_radius": 0.01, "end_time": 1.0, "time_step": {"fixed": 0.001},
+        "gravity": [0.0, 0.0],
+        "pressure_solver": {"divergence_tolerance": tolerance, "max_iterations": 2000},
+        "fluid_blocks": [{"min": [0.0, 0.0], "max": [0.3, 0.3], "velocity_noise": 0.5}],
+    });
+    let scene = Scene::from_json(&text.to_string()).unwrap();
+    let mut sim = Simulation::<2>::from_scene(&scene).unwrap();
+    let dt = 1e-3;
+    sim.update_neighbors();
+    sim.update_densities();
+    let momentum = |sim: &Simulation<2>| {
+        let f = sim.fluid();
+        f.velocity
+            .iter()
+            .zip(&f.mass)
+            .fold(Vector::<2>::zeros(), |p, (v, m)| p + v * *m)
+    };
+    // Compression counts wherever it happens; expansion only where the solve has a pressure to pull with
+    // (pressures are clamped at 0, so a particle with p = 0 may keep expanding: the free surface).
+    let error = |sim: &Simulation<2>| {
+        let d = density_change(sim, dt);
+        let p = &sim.fluid().divergence_pressure;
+        d.iter()
+            .zip(p)
+            .map(|(d, p)| if *p > 0.0 { d.abs() } else { d.max(0.0) })
+            .sum::<Real>()
+            / d.len() as Real
+    };
+    let before = error(&sim);
+    let p0 = momentum(&sim);
+    let stats = sim
+        .solve_divergence(dt)
+        .expect("the scene enables the solve");
+    let after = error(&sim);
+    let p1 = momentum(&sim);
+    assert!(stats.converged, "{stats:?}");
+    // The noise compresses the blob at about 0.5 m/s over a spacing: far above the tolerance before the solve.
+    assert!(
+        before > 100.0 * tolerance,
+        "the test needs compression to remove: {before:e}"
+    );
+    assert!(
+        after <= tolerance * (1.0 + 1e-9),
+        "average density change after the solve {after:e} > tolerance {tolerance:e} (before {before:e})"
+    );
+    // Antisymmetric pair forces: the total momentum does not change (rounding only).
+    let scale: Real = sim.fluid().mass.iter().sum::<Real>() * 0.5;
+    assert!(
+        (p1 - p0).norm() <= 1e-12 * scale,
+        "momentum changed by {} (scale {scale})",
+        (p1 - p0).norm()
+    );
 }

@@ -207,8 +207,11 @@ impl<const D: usize> Observer<D> for Progress {
         if s.step % 10 == 0 {
             let rate = s.step as f64 / self.started.elapsed().as_secs_f64().max(1e-9);
             let cg = s.velocity.as_ref().map_or(0, |c| c.iterations);
+            let divergence = s.divergence.as_ref().map_or(String::new(), |d| {
+                format!(", divergence {} it", d.iterations)
+            });
             self.bar.set_message(format!(
-                "{rate:.1} steps/s, dt {:.2e} s, pressure {} it (err {:.1e}), cg {cg} it",
+                "{rate:.1} steps/s, dt {:.2e} s, pressure {} it (err {:.1e}){divergence}, cg {cg} it",
                 s.dt, s.pressure.iterations, s.pressure.density_error_avg
             ));
         }

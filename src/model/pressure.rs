@@ -43,6 +43,12 @@
 //! row of its own (like the walls) was tried and gave 1.25–1.9 × (the extra constraints over-determine the pore
 //! water).
 //!
+//! **Divergence-free solve (our addition, not in the paper; optional).** [`Target::Divergence`] solves the same
+//! system with the source `−Δt Dρ/Dt` of the velocities alone, without `ρ⁰ − ρ_i` (the divergence-free solver of
+//! DFSPH, Bender & Koschier 2015), on the start-of-step velocities (`Simulation::solve_divergence`). Stopped at
+//! its tolerance, a density solve leaves up to that much compression, which the next one turns into velocity; the
+//! divergence solve takes that velocity out again. Same pair forces, so it conserves momentum too.
+//!
 //! **Compression correction limit (our addition, not in the paper).** The source's existing-error part `ρ⁰ − ρ_i` is
 //! bounded below by `−κ ρ⁰` (`PressureSolverSettings::max_correction`, default κ = 0.02): a particle that starts a
 //! step compressed by δ > κ has κ of it removed in this step and the rest over the next ones. Without the bound
@@ -425,13 +431,29 @@ fn add_pore_pressure_diagonal<const D: usize>(
     });
 }
 
+/// What a pressure solve makes zero.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Target {
+    /// The predicted density error `ρ* − ρ⁰` after the step (Eq. 5, IISPH): source `ρ⁰ − ρ_i − Δt Σ_j m_j v*_ij·∇W_ij`,
+    /// stopping at `PressureSolverSettings::tolerance`.
+    Density,
+    /// The density change rate `Dρ/Dt` of the velocities alone (the divergence-free solve of DFSPH, Bender &
+    /// Koschier 2015): source `−Δt Σ_j m_j v_ij·∇W_ij` without the existing error `ρ⁰ − ρ_i`, stopping when the
+    /// average `Δt |Dρ/Dt| / ρ⁰` is at most `tolerance`.
+    Divergence {
+        /// Average relative density change per step at which the solve stops.
+        tolerance: Real,
+    },
+}
+
 /// Solves for the fluid pressures `p`, wall pressures `wall_p` and skeleton pore pressures `solid_p` (warm starts
-/// on entry) and writes the fluid's pressure accelerations into `accel_out`.
+/// on entry) that make `target` zero and writes the fluid's pressure accelerations into `accel_out`.
 #[allow(clippy::too_many_arguments)] // three pressure sets and their outputs; bundling them would hide which is which
 pub fn solve<const D: usize>(
     fluid: &FluidView<'_, D>,
     dt: Real,
     settings: &PressureSolverSettings,
+    target: Target,
     work: &mut PressureWorkspace<D>,
     p: &mut [Real],
     wall_p: &mut [Real],
@@ -483,7 +505,11 @@ pub fn solve<const D: usize>(
             *bg = gb;
             *tg = g + gb;
             let rho = fluid.density[i];
-            *s = (rho0 - rho).max(-settings.max_correction * rho0) - dt * div;
+            let existing = match target {
+                Target::Density => (rho0 - rho).max(-settings.max_correction * rho0),
+                Target::Divergence { .. } => 0.0,
+            };
+            *s = existing - dt * div;
             *a_ii = -dt2 / (rho * rho) * (tg.norm_squared() + fluid.mass[i] * g2);
         });
     if fluid.solids.eligible.is_some_and(|e| e.iter().any(|&x| x)) {
@@ -513,6 +539,10 @@ pub fn solve<const D: usize>(
         &mut work.walls,
     );
 
+    let tolerance = match target {
+        Target::Density => settings.tolerance,
+        Target::Divergence { tolerance } => tolerance,
+    };
     let mut stats = PressureStats::default();
     let min_diag = min_diagonal(dt, rho0);
     loop {
@@ -567,9 +597,7 @@ pub fn solve<const D: usize>(
         stats.history.push(avg);
         stats.density_error_avg = avg;
         stats.wall_error_avg = wall_avg;
-        if stats.iterations >= settings.min_iterations
-            && avg <= settings.tolerance
-            && wall_avg <= settings.tolerance
+        if stats.iterations >= settings.min_iterations && avg <= tolerance && wall_avg <= tolerance
         {
             stats.converged = true;
             break;

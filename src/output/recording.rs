@@ -11,6 +11,7 @@
 //! | `solid`                          | porous solid particles every frame, yellow (dry) → red (saturated) |
 //! | `solver/pressure/iterations`     | pressure (IISPH) iterations per step                           |
 //! | `solver/pressure/density_error`  | average predicted density error after the pressure solve       |
+//! | `solver/divergence/iterations`   | divergence-free solve iterations, when the scene has one       |
 //! | `solver/cg/iterations`           | implicit velocity solve (CG) iterations, when the scene has one |
 //! | `solver/cg/residual`             | final relative CG residual                                     |
 //! | `solver/kinetic_energy`          | `Σ ½ m v²` in joules (per metre of depth in 2D)                |
@@ -151,6 +152,8 @@ struct CaseLayout {
     dim: Option<usize>,
     /// The scene has an implicit velocity solve (CG series exist).
     cg: bool,
+    /// The scene has a divergence-free solve (its iteration series exists).
+    divergence: bool,
     /// Lines were logged below `analysis/` (curves in their own units: a view of their own).
     analysis_lines: bool,
     /// Lines were logged elsewhere (scene-space overlays: drawn over the particles, or next to them in 3D).
@@ -165,6 +168,7 @@ impl CaseLayout {
             prefix: prefix.to_string(),
             dim: None,
             cg: false,
+            divergence: false,
             analysis_lines: false,
             scene_lines: false,
             extra_scalars: false,
@@ -221,15 +225,22 @@ impl CaseLayout {
                 .with_contents(paths.iter().map(|p| format!("{base}/{p}")))
                 .into()
         };
+        let mut iterations = vec!["solver/pressure/iterations"];
+        if self.divergence {
+            iterations.push("solver/divergence/iterations");
+        }
+        if self.cg {
+            iterations.push("solver/cg/iterations");
+        }
         let mut right = vec![
-            if self.cg {
-                series(
-                    "solver iterations",
-                    &["solver/pressure/iterations", "solver/cg/iterations"],
-                )
-            } else {
-                series("pressure iterations", &["solver/pressure/iterations"])
-            },
+            series(
+                if iterations.len() > 1 {
+                    "solver iterations"
+                } else {
+                    "pressure iterations"
+                },
+                &iterations,
+            ),
             series("density error", &["solver/pressure/density_error"]),
         ];
         if self.cg {
@@ -704,6 +715,9 @@ impl<const D: usize> Observer<D> for Recorder {
         if stats.velocity.is_some() {
             self.update_layout(|c| c.cg = true)?;
         }
+        if stats.divergence.is_some() {
+            self.update_layout(|c| c.divergence = true)?;
+        }
         let Some(rec) = &self.stream else {
             return Ok(());
         };
@@ -722,6 +736,9 @@ impl<const D: usize> Observer<D> for Recorder {
             "solver/pressure/density_error",
             stats.pressure.density_error_avg,
         )?;
+        if let Some(d) = &stats.divergence {
+            scalar("solver/divergence/iterations", d.iterations as f64)?;
+        }
         if let Some(cg) = &stats.velocity {
             scalar("solver/cg/iterations", cg.iterations as f64)?;
             scalar("solver/cg/residual", cg.residual)?;

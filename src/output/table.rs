@@ -4,10 +4,12 @@
 //!
 //! - `steps.csv`: one row per step, appended (and handed to the operating system) after every step, so a crash
 //!   loses at most the step in flight. Columns, in this order: [`STEP_COLUMNS`]. The `cg_*` columns are
-//!   `0`, `0.0`, `true` when the scene has no implicit velocity solve; `wall_ms` is the whole step's wall time.
+//!   `0`, `0.0`, `true` when the scene has no implicit velocity solve, the `divergence_*` columns `0`, `0.0`
+//!   when it has no divergence-free solve; `pressure_ms` holds both pressure solves; `wall_ms` is the whole
+//!   step's wall time.
 //! - `steps.parquet`: the same rows, rewritten at every `finish` and at `close`.
 //! - `residuals.parquet`: `case,step,solver,iteration,residual`, one row per entry of each solver's convergence
-//!   history; `solver` is `pressure` or `cg`, `iteration` is the number of iterations done when the residual was
+//!   history; `solver` is `pressure`, `divergence` or `cg`, `iteration` is the number of iterations done when the residual was
 //!   measured (pressure: 1, 2, …; CG: 0 for the warm start, then 1, 2, …). The pressure residual is the average
 //!   predicted relative density error, the CG residual the relative residual norm. Rewritten like `steps.parquet`.
 //! - `particles.parquet` (only with a snapshot interval): snapshots at the start of each case and then every
@@ -32,7 +34,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 28] = [
+pub const STEP_COLUMNS: [&str; 30] = [
     "case",
     "step",
     "time",
@@ -53,6 +55,8 @@ pub const STEP_COLUMNS: [&str; 28] = [
     "drained_volume",
     "skeleton_iterations",
     "skeleton_density_error_max",
+    "divergence_iterations",
+    "divergence_error_avg",
     "neighbors_ms",
     "density_ms",
     "velocity_ms",
@@ -171,6 +175,8 @@ struct StepRows {
     drained_volume: Vec<Real>,
     skeleton_iterations: Vec<u32>,
     skeleton_density_error_max: Vec<Real>,
+    divergence_iterations: Vec<u32>,
+    divergence_error_avg: Vec<Real>,
     neighbors_ms: Vec<Real>,
     density_ms: Vec<Real>,
     velocity_ms: Vec<Real>,
@@ -215,6 +221,12 @@ impl StepRows {
             .map_or((0, 0.0), |k| (k.iterations as u32, k.density_error_max));
         self.skeleton_iterations.push(iterations);
         self.skeleton_density_error_max.push(error);
+        let (iterations, error) = s
+            .divergence
+            .as_ref()
+            .map_or((0, 0.0), |d| (d.iterations as u32, d.density_error_avg));
+        self.divergence_iterations.push(iterations);
+        self.divergence_error_avg.push(error);
         let t = &s.timing;
         self.neighbors_ms.push(t.neighbors_ms);
         self.density_ms.push(t.density_ms);
@@ -250,14 +262,16 @@ impl StepRows {
             Column::new(c[17].into(), &self.drained_volume[from..]),
             Column::new(c[18].into(), &self.skeleton_iterations[from..]),
             Column::new(c[19].into(), &self.skeleton_density_error_max[from..]),
-            Column::new(c[20].into(), &self.neighbors_ms[from..]),
-            Column::new(c[21].into(), &self.density_ms[from..]),
-            Column::new(c[22].into(), &self.velocity_ms[from..]),
-            Column::new(c[23].into(), &self.pressure_ms[from..]),
-            Column::new(c[24].into(), &self.integrate_ms[from..]),
-            Column::new(c[25].into(), &self.porous_ms[from..]),
-            Column::new(c[26].into(), &self.elastic_ms[from..]),
-            Column::new(c[27].into(), &self.wall_ms[from..]),
+            Column::new(c[20].into(), &self.divergence_iterations[from..]),
+            Column::new(c[21].into(), &self.divergence_error_avg[from..]),
+            Column::new(c[22].into(), &self.neighbors_ms[from..]),
+            Column::new(c[23].into(), &self.density_ms[from..]),
+            Column::new(c[24].into(), &self.velocity_ms[from..]),
+            Column::new(c[25].into(), &self.pressure_ms[from..]),
+            Column::new(c[26].into(), &self.integrate_ms[from..]),
+            Column::new(c[27].into(), &self.porous_ms[from..]),
+            Column::new(c[28].into(), &self.elastic_ms[from..]),
+            Column::new(c[29].into(), &self.wall_ms[from..]),
         ])
     }
 }
@@ -593,6 +607,10 @@ impl<const D: usize> Observer<D> for TableWriter {
             &stats.pressure.history,
             1,
         );
+        if let Some(d) = &stats.divergence {
+            self.residuals
+                .push(&self.case, stats.step, "divergence", &d.history, 1);
+        }
         if let Some(cg) = &stats.velocity {
             self.residuals
                 .push(&self.case, stats.step, "cg", &cg.history, 0);

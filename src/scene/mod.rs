@@ -168,6 +168,10 @@ pub struct PressureSolverSettings {
     /// at the start, an inflow's new particle) is relaxed over several steps instead of being pushed out at
     /// `δ · 2r / Δt` in one.
     pub max_correction: Real,
+    /// Average relative density change per step, `Δt |Dρ/Dt| / ρ⁰`, at which the divergence-free solve stops
+    /// (DFSPH, Bender & Koschier 2015; see `Simulation::solve_divergence`). Absent (the default): no divergence
+    /// solve. It keeps resting water quiet at the default density tolerance; it costs more Jacobi iterations.
+    pub divergence_tolerance: Option<Real>,
 }
 
 impl Default for PressureSolverSettings {
@@ -178,6 +182,7 @@ impl Default for PressureSolverSettings {
             max_iterations: 100,
             omega: 0.5,
             max_correction: 0.02,
+            divergence_tolerance: None,
         }
     }
 }

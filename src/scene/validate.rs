@@ -271,6 +271,15 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         1e3,
         "in [0.0001, 1000] (a fraction of the rest density; large values correct any compression at once)",
     )?;
+    if let Some(t) = p.divergence_tolerance {
+        in_range(
+            "pressure_solver.divergence_tolerance",
+            t,
+            1e-12,
+            0.1,
+            "in [1e-12, 0.1] (a relative density change per step)",
+        )?;
+    }
     let v = &s.velocity_solver;
     in_range(
         "velocity_solver.tolerance",

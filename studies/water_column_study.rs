@@ -278,6 +278,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
         0.03,
         "1",
     );
+    print_error_breakdown(&sim, c.sampled_width(), surface, l);
     // The solver's average density error over the last quarter of the run.
     let tail = probe.density_error.len() * 3 / 4;
     let err = probe.density_error[tail..]
@@ -323,6 +324,54 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     // Dimensionless: depth / L against p / (ρ g L); the expected line is the diagonal.
     let expected = [[0.0, 0.0], [1.0, 1.0]];
     study.log_comparison("pressure", sim.time(), &expected, &profile);
+}
+
+/// Prints where the per-particle pressure error of the resting column sits (a diagnosis, not a check; issue 2):
+/// particles within `H` of a side wall against the rest, and the kernel-interpolated (Shepard) pressure
+/// `Σ_j V_j p_j W_ij / Σ_j V_j W_ij` at the particles, which averages out particle-to-particle scatter. Same
+/// band as the checks (`2H` left out at the top and bottom).
+fn print_error_breakdown<const D: usize>(sim: &Simulation<D>, width: Real, surface: Real, l: Real) {
+    let f = sim.fluid();
+    let k = sim.kernel();
+    let h = k.support();
+    let list = sim.fluid_neighbors();
+    let rho0 = sim.settings().rest_density;
+    let g = sim.settings().gravity.norm();
+    let volume = |j: usize| f.mass[j] / f.density[j];
+    // (sum of squares, count): near a side wall, elsewhere, interpolated.
+    let mut sums = [(0.0, 0usize); 3];
+    for (i, x) in f.position.iter().enumerate() {
+        let depth = surface - x[D - 1];
+        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+            continue;
+        }
+        let scale = rho0 * g * l;
+        let hydrostatic = rho0 * g * depth;
+        let near_wall = (0..D - 1).any(|d| x[d] < h || x[d] > width - h);
+        let e = (f.pressure[i] - hydrostatic) / scale;
+        let slot = &mut sums[usize::from(!near_wall)];
+        *slot = (slot.0 + e * e, slot.1 + 1);
+        let (mut num, mut den) = (
+            volume(i) * f.pressure[i] * k.w_zero(),
+            volume(i) * k.w_zero(),
+        );
+        for (j, w) in list.kernels(i) {
+            num += volume(j) * f.pressure[j] * w;
+            den += volume(j) * w;
+        }
+        let e = (num / den - hydrostatic) / scale;
+        sums[2] = (sums[2].0 + e * e, sums[2].1 + 1);
+    }
+    let rms = |s: (Real, usize)| (s.0 / s.1.max(1) as Real).sqrt();
+    println!(
+        "{STUDY}: hydrostatic: per-particle pressure RMS / (rho g L) within H of a side wall {:.4} ({} particles), \
+         elsewhere {:.4} ({}); kernel-interpolated (Shepard) pressure at the particles {:.4} (printed, not checked)",
+        rms(sums[0]),
+        sums[0].1,
+        rms(sums[1]),
+        sums[1].1,
+        rms(sums[2])
+    );
 }
 
 /// Surge front `Z(T)` interpolated from the probe samples.

@@ -13,7 +13,9 @@
 //! in ±`noise_speed`), `overlap` (the block scene with the pools' water also sampled inside the block: the fluid
 //! starts overlapping the solid, its pores overfilled ≈ 1/φ times), `drop` (a rigid porous disc dropped from
 //! `drop_height` above the water onto a saturated porous floor under a shallow layer of water; moving bodies meet
-//! box-shaped fixed bodies by contact), `mu1000` (μ_por = 1000 Pa·s), `phi0.05` and `phi0.95`, the last three on both scenes.
+//! box-shaped fixed bodies by contact), `mu1000` (μ_por = 1000 Pa·s), `phi0.05` and `phi0.95`, the last three on both scenes; and `noise_divergence`,
+//! `overlap_divergence`, `drop_divergence`: the first three with the divergence-free solve
+//! (`divergence_tolerance`).
 //!
 //! **Verdict of a run.** Unstable if the solver stopped it (NaN, runaway speed: `SimError`), if a fluid particle
 //! escaped (more than 2r outside the tank; above an open top by more than the tank's height), or if the kinetic
@@ -108,6 +110,8 @@ struct Config {
     drop_time: Real,
     /// Pressure solver tolerance (average relative density error).
     pressure_tolerance: Real,
+    /// `*_divergence` stress cases: the divergence-free solve's tolerance (`pressure_solver.divergence_tolerance`).
+    divergence_tolerance: Real,
     /// CG tolerance of the implicit velocity solve.
     cg_tolerance: Real,
 }
@@ -141,6 +145,7 @@ impl Default for Config {
             drop_height: 0.3,
             drop_time: 1.0,
             pressure_tolerance: 1e-4,
+            divergence_tolerance: 1e-5,
             cg_tolerance: 1e-4,
         }
     }
@@ -183,6 +188,7 @@ impl StudyConfig for Config {
         require_non_negative(&[
             ("viscosity", self.viscosity),
             ("stress_adhesion", self.stress_adhesion),
+            ("divergence_tolerance", self.divergence_tolerance),
         ])?;
         require_fraction(&[("stress_porosity", self.stress_porosity)])?;
         for (name, list, lo, hi) in [
@@ -240,6 +246,8 @@ struct Cell {
     adhesion: Real,
     noise: Real,
     overlap: bool,
+    /// With the divergence-free solve.
+    divergence: bool,
 }
 
 impl Cell {
@@ -285,6 +293,7 @@ fn cells(c: &Config) -> Vec<Cell> {
                                 adhesion,
                                 noise: 0.0,
                                 overlap: false,
+                                divergence: false,
                             });
                         }
                     }
@@ -302,16 +311,25 @@ fn cells(c: &Config) -> Vec<Cell> {
         adhesion: c.stress_adhesion,
         noise: 0.0,
         overlap: false,
+        divergence: false,
     };
-    out.push(Cell {
-        noise: c.noise_speed,
-        ..stress(Kind::Block, "noise")
-    });
-    out.push(Cell {
-        overlap: true,
-        ..stress(Kind::Block, "overlap")
-    });
-    out.push(stress(Kind::Drop, "drop"));
+    for divergence in [false, true] {
+        let name = |plain, with| if divergence { with } else { plain };
+        out.push(Cell {
+            noise: c.noise_speed,
+            divergence,
+            ..stress(Kind::Block, name("noise", "noise_divergence"))
+        });
+        out.push(Cell {
+            overlap: true,
+            divergence,
+            ..stress(Kind::Block, name("overlap", "overlap_divergence"))
+        });
+        out.push(Cell {
+            divergence,
+            ..stress(Kind::Drop, name("drop", "drop_divergence"))
+        });
+    }
     for kind in [Kind::Jet, Kind::Block] {
         out.push(Cell {
             drag: 1000.0,
@@ -341,6 +359,7 @@ fn base_scene(c: &Config, cell: &Cell, radius: Real, end_time: Real) -> Scene {
         pressure_solver: PressureSolverSettings {
             tolerance: c.pressure_tolerance,
             max_iterations: 200,
+            divergence_tolerance: cell.divergence.then_some(c.divergence_tolerance),
             ..Default::default()
         },
         velocity_solver: VelocitySolverSettings {

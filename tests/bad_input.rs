@@ -1,4 +1,4 @@
-//! Malformed scenes give exit code 2 and a message naming the problem, never a panic.
+//! Malformed scenes give exit code 2 and a message naming the problem, never a panic; the example scenes pass.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -61,6 +61,27 @@ fn the_good_scene_is_accepted() {
     let (code, msg) = porous(&["check", path.to_str().unwrap()]);
     assert_eq!(code, 0, "{msg}");
     assert!(msg.contains("fluid particles"), "{msg}");
+}
+
+#[test]
+fn every_example_scene_passes_porous_check() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("studies/scenes");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    names.sort();
+    assert!(
+        names.len() >= 8,
+        "example scenes in {}: {names:?}",
+        dir.display()
+    );
+    for path in &names {
+        let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+        assert_eq!(code, 0, "{}: exit code {code}: {msg}", path.display());
+        assert!(msg.contains("scene ok"), "{}: {msg}", path.display());
+    }
 }
 
 #[test]

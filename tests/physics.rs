@@ -121,6 +121,11 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 //   Wendland C2 kernel at H = 4r makes the square lattice linearly stable; in a closed box at tolerance 1e-6 it
 //   kept the lattice within 1 % of a spacing over 0.3 s, 2.4e-3 J/m, against 25 % and 0.1 J/m with the cubic
 //   spline, but the issue fixes the cubic spline).
+// - Session 12: the divergence-free solve (`pressure_solver.divergence_tolerance`, off by default) takes out the
+//   tolerance noise: this 2D scene at 1 s with 1e-6 gives 0.083 m/s (0.066 J/m against 0.22), and settled first,
+//   then run on at the defaults, 0.038-0.046 m/s (0.2 → 7-8e-3 J/m). The rest is the packing's own motion at
+//   μ = 0.01 Pa·s: a 50 times tighter density tolerance gives the same (6.9e-3 J/m, 0.044 m/s), μ = 0.1 Pa·s
+//   5.2e-3 J/m. These tests stay at the defaults and ignored until the lattice is stable.
 #[test]
 #[ignore = "known failure (issue 2): resting water keeps 0.1-0.2 m/s noise at default settings (see comment)"]
 fn a_box_of_water_at_rest_stays_at_rest_2d() {

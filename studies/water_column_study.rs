@@ -237,7 +237,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let mut profile = Vec::new();
     for (x, p) in f.position.iter().zip(&f.pressure) {
         let depth = surface - x[D - 1];
-        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+        if !in_measured_band(depth, x[D - 1], h) {
             continue;
         }
         let err = (p - rho0 * g * depth) / (rho0 * g * l);
@@ -258,7 +258,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let mut sums = vec![(0.0, 0.0, 0usize); layers];
     for (x, p) in f.position.iter().zip(&f.pressure) {
         let depth = surface - x[D - 1];
-        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+        if !in_measured_band(depth, x[D - 1], h) {
             continue;
         }
         let k = ((depth / layer) as usize).min(layers - 1);
@@ -326,6 +326,12 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     study.log_comparison("pressure", sim.time(), &expected, &profile);
 }
 
+/// Whether a particle at `depth` below the free surface and `height` above the floor is compared with the
+/// hydrostatic law: `2H` are left out at the top and bottom, where the kernel support is cut.
+fn in_measured_band(depth: Real, height: Real, h: Real) -> bool {
+    depth >= 2.0 * h && height >= 2.0 * h
+}
+
 /// Prints where the per-particle pressure error of the resting column sits (a diagnosis, not a check; issue 2):
 /// particles within `H` of a side wall against the rest, and the kernel-interpolated (Shepard) pressure
 /// `Σ_j V_j p_j W_ij / Σ_j V_j W_ij` at the particles, which averages out particle-to-particle scatter. Same
@@ -342,7 +348,7 @@ fn print_error_breakdown<const D: usize>(sim: &Simulation<D>, width: Real, surfa
     let mut sums = [(0.0, 0usize); 3];
     for (i, x) in f.position.iter().enumerate() {
         let depth = surface - x[D - 1];
-        if depth < 2.0 * h || x[D - 1] < 2.0 * h {
+        if !in_measured_band(depth, x[D - 1], h) {
             continue;
         }
         let scale = rho0 * g * l;

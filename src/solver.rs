@@ -29,8 +29,8 @@ use crate::model::{capillary, coupling, density, drag, elasticity, implicit, pre
 use crate::neighbors::{Grid, NeighborList};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
-    self, BodyKind, Boundary, BoxShape, Coupling, PressureSolverSettings, Scene, SceneError,
-    Settle, Shape, TimeStep, VelocitySolverSettings,
+    self, BodyKind, Boundary, BoxShape, Coupling, Lattice, PressureSolverSettings, Scene,
+    SceneError, Settle, Shape, TimeStep, VelocitySolverSettings,
 };
 use crate::sources::Sources;
 use std::time::Instant;
@@ -326,7 +326,13 @@ impl<const D: usize> Simulation<D> {
 
         let (boundary_position, wall_ranges) =
             scene::sample_boundaries::<D>(scene, scene::wall_offset(&kernel, r));
-        let boundary_volume = density::boundary_volumes(&boundary_position, &kernel);
+        // Fluid volume 1/Σ_lattice W, so that the sampled blocks start at rest density (scene::sampling docs).
+        let v_f = scene::fluid_volume(scene.lattice, &kernel, r);
+        let boundary_volume = match scene.lattice {
+            Lattice::Square => density::boundary_volumes(&boundary_position, &kernel),
+            // Walls that continue the fluid's lattice: the fluid's volume (scene::sampling docs).
+            Lattice::Hexagonal => vec![v_f; boundary_position.len()],
+        };
         let moving_walls: Vec<MovingWall<D>> = scene
             .boundaries
             .iter()
@@ -356,8 +362,6 @@ impl<const D: usize> Simulation<D> {
         // Initial pressures: hydrostatic below the top of each particle's column of fluid (a warm start only).
         let top = max_along(&sample.position, D - 1) + r;
         let g = gravity.norm();
-        // Fluid volume 1/Σ_lattice W, so that the sampled blocks start at rest density (scene::sampling docs).
-        let v_f = scene::lattice_volume(&kernel, r);
         let mass = rest_density * v_f;
         let mut fluid = FluidParticles::default();
         for (k, (x, v)) in sample.position.iter().zip(&sample.velocity).enumerate() {

@@ -437,6 +437,44 @@ fn malformed_settling_phases_are_rejected_with_exit_code_2() {
 }
 
 #[test]
+fn hexagonal_sampling_outside_its_scope_is_rejected_with_exit_code_2() {
+    let with = |extra: &str| variant("\"boundaries\"", &format!("{extra}, \"boundaries\""));
+    let path = scene_file("good_hexagonal", &with(r#""lattice": "hexagonal""#));
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    let body = r#""porous_bodies": [{"shape": {"box": {"min": [0.0, 0.0], "max": [0.1, 0.1]}}, "porosity": 0.5, "solid_density": 1500.0}]"#;
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "unknown_lattice",
+            with(r#""lattice": "triangular""#),
+            "triangular",
+        ),
+        (
+            "hexagonal_in_3d",
+            r#"{"dim": 3, "particle_radius": 0.02, "end_time": 0.01, "lattice": "hexagonal",
+                "fluid_blocks": [{"min": [0.0, 0.0, 0.0], "max": [0.2, 0.2, 0.2]}]}"#
+                .to_string(),
+            "`hexagonal` is a 2D lattice",
+        ),
+        (
+            "hexagonal_with_porous_body",
+            with(&format!(r#""lattice": "hexagonal", {body}"#)),
+            "`hexagonal` does not cover porous bodies",
+        ),
+        (
+            "hexagonal_with_inflow",
+            with(
+                r#""lattice": "hexagonal", "inflows": [{"min": [0.0, 0.0], "max": [0.1, 0.3], "level": 0.2}]"#,
+            ),
+            "`hexagonal` does not cover inflows",
+        ),
+    ];
+    for (name, text, needle) in &cases {
+        expect_rejected(name, text, needle);
+    }
+}
+
+#[test]
 fn missing_file_is_bad_input() {
     let (code, msg) = porous(&["check", "/nonexistent/scene.json"]);
     assert_eq!(code, 2, "{msg}");

@@ -175,6 +175,7 @@ fn check(path: &std::path::Path) -> ExitCode {
             "  memory estimate:    {:.1} MiB",
             sim.memory_bytes() as f64 / (1024.0 * 1024.0)
         );
+        println!("  lattice:            {:?}", scene.lattice);
         println!("  time step:          {:?}", scene.time_step);
         if let Some(settle) = &scene.settle {
             println!(

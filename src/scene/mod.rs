@@ -17,8 +17,9 @@ mod sampling;
 mod validate;
 
 pub use sampling::{
-    fluid_block_gaps, lattice_count, lattice_volume, pore_lattice_sum, sample_boundaries,
-    sample_fluid, sample_solids, wall_offset, FluidSample, SolidSample, BOUNDARY_LAYERS,
+    fluid_block_gaps, fluid_volume, hexagonal_sites, hexagonal_spacing, lattice_count,
+    lattice_volume, pore_lattice_sum, sample_boundaries, sample_fluid, sample_solids, wall_offset,
+    FluidSample, SolidSample, BOUNDARY_LAYERS,
 };
 
 use crate::math::Real;
@@ -83,6 +84,9 @@ pub struct Scene {
     /// Implicit velocity (viscosity and coupling) solver settings.
     #[serde(default)]
     pub velocity_solver: VelocitySolverSettings,
+    /// The lattice fluid blocks and walls are sampled on: `square` (the default; cubic in 3D) or `hexagonal` (2D).
+    #[serde(default)]
+    pub lattice: Lattice,
     /// Rectangular blocks filled with fluid particles.
     #[serde(default)]
     pub fluid_blocks: Vec<FluidBlock>,
@@ -110,6 +114,28 @@ pub struct Scene {
     /// What is written and how often.
     #[serde(default)]
     pub output: OutputSettings,
+}
+
+/// The sampling lattice of fluid blocks and walls (`scene::sampling`).
+///
+/// **Why a choice.** For the cubic spline at `H = 4r` the square and cubic lattices are unstable equilibria of
+/// water under pressure and the 2D hexagonal lattice is stable (`tests/lattice_stability.rs`): water sampled on a
+/// square lattice rearranges into a disordered packing under its own weight, and on a disordered packing each
+/// particle's pressure differs from the hydrostatic law by a few percent of `ρ g L` (the symmetric pressure
+/// gradient is not zeroth-order consistent there, so each particle needs its own pressure to balance). Water
+/// sampled on the hexagonal lattice keeps its lattice below the free surface: measured in the quick
+/// `water_column_study` (r = 1 cm, 8 s of settling, 1 s at rest, tolerance 1e-7), per-particle pressure RMS
+/// 2.0 % of `ρ g L` against 5.6 % from the square lattice.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Lattice {
+    /// Spacing `2r` along every axis, starting `r` inside each shape; walls with Akinci volumes (the default).
+    #[default]
+    Square,
+    /// 2D only: rows `2r (√3/2)^{1/2}` apart, `2r (2/√3)^{1/2}` between neighbours in a row (the square lattice's
+    /// area per particle), alternate rows offset by half a spacing; one lattice fixed in space for the fluid and the
+    /// walls, whose samples get the fluid's volume (see `scene::sampling`). Not yet for porous bodies or inflows.
+    Hexagonal,
 }
 
 /// A settling phase before the run (our addition, not in the paper). The sampling lattice is not where water
@@ -559,6 +585,7 @@ impl Scene {
             fluid: Default::default(),
             pressure_solver: Default::default(),
             velocity_solver: Default::default(),
+            lattice: Lattice::default(),
             fluid_blocks: Vec::new(),
             boundaries: Vec::new(),
             porous_bodies: Vec::new(),

@@ -14,8 +14,19 @@
 //!   density. The wall layers are therefore moved outwards by the offset δ at which a particle touching a flat wall
 //!   is at rest density ([`wall_offset`], δ ≈ 0.1 r, found by bisection for the kernel at hand). The walls' faces
 //!   move by δ; this is the gap the fluid would settle to anyway.
+//!
+//! **Hexagonal lattice** ([`Lattice::Hexagonal`], 2D). One lattice fixed in space ([`hexagonal_sites`]) holds
+//! the fluid blocks and the walls: a block takes the sites inside it, a wall the sites within its thickness
+//! `H = 4r`. The walls are then the lattice's own continuation, and each wall sample gets the fluid's volume
+//! `V_f = 1 / Σ_lattice W` (dummy particles in the manner of Adami et al. 2012) instead of an Akinci volume:
+//! a fluid particle next to a wall sees the full lattice, so it is at rest density *and* its kernel-gradient sum
+//! `Σ_j V_j ∇W_ij` vanishes, the two conditions for a uniform pressure to leave it in equilibrium. With Akinci
+//! volumes the wall layer next to the fluid is over-weighted (its sum misses the fluid side) and no offset
+//! meets both conditions at once; measured in the quick water column (tolerance 1e-6, smoothed warm start) with
+//! Akinci volumes on this lattice: per-particle pressure RMS 9.7 % of `ρ g L`, 17 % within `H` of the side walls
+//! (1.5 % and 1.5 % with the fluid's volume).
 
-use super::{Boundary, PorousBody, Scene, Shape};
+use super::{Boundary, Lattice, PorousBody, Scene, Shape, TankShape};
 use crate::kernel::CubicSpline;
 use crate::math::{Real, Vector};
 use rand::{Rng, SeedableRng};
@@ -109,6 +120,66 @@ fn patch<const D: usize>(
     }
 }
 
+/// The hexagonal lattice's spacings `(a, dy)`: neighbours in a row `a = 2r (2/√3)^{1/2}` apart, rows
+/// `dy = a √3/2` apart, so that each site has the square lattice's area `a·dy = (2r)²`.
+pub fn hexagonal_spacing(r: Real) -> (Real, Real) {
+    let a = 2.0 * r * (2.0 / Real::sqrt(3.0)).sqrt();
+    (a, 0.5 * Real::sqrt(3.0) * a)
+}
+
+/// Calls `f` for every site of the 2D hexagonal lattice with `lo ≤ x < hi` (within rounding). The lattice is fixed
+/// in space: row `j` at height `(j + ½) dy`, its sites at `(i + ¼ + ½ (j mod 2)) a` ([`hexagonal_spacing`]), so
+/// that shapes sampled one by one (a block and the tank around it) are parts of one lattice, and no site lies on a
+/// face at a whole number of spacings from the origin. The half-open bounds give a site on a shared face to one
+/// shape only.
+pub fn hexagonal_sites<const D: usize>(
+    lo: &[Real],
+    hi: &[Real],
+    r: Real,
+    mut f: impl FnMut(Vector<D>),
+) {
+    assert_eq!(
+        D, 2,
+        "the hexagonal lattice is 2D (Scene::validate rejects it in 3D)"
+    );
+    let (a, dy) = hexagonal_spacing(r);
+    let eps = 1e-9 * a;
+    let inside = |x: Real, d: usize| x >= lo[d] - eps && x < hi[d] - eps;
+    let rows = ((lo[1] / dy - 0.5).floor() as i64)..=((hi[1] / dy - 0.5).ceil() as i64);
+    for j in rows {
+        let y = (j as Real + 0.5) * dy;
+        if !inside(y, 1) {
+            continue;
+        }
+        let shift = 0.25 + 0.5 * j.rem_euclid(2) as Real;
+        for i in ((lo[0] / a - shift).floor() as i64)..=((hi[0] / a - shift).ceil() as i64) {
+            let x = (i as Real + shift) * a;
+            if inside(x, 0) {
+                f(Vector::<D>::from_fn(|d, _| if d == 0 { x } else { y }));
+            }
+        }
+    }
+}
+
+/// The fluid particle volume `1 / Σ W` over the sites of `lattice` (self term included): the volume at which a
+/// particle inside a block has exactly the rest density. [`lattice_volume`] for the square lattice.
+pub fn fluid_volume<const D: usize>(lattice: Lattice, kernel: &CubicSpline<D>, r: Real) -> Real {
+    match lattice {
+        Lattice::Square => lattice_volume(kernel, r),
+        Lattice::Hexagonal => {
+            let (a, dy) = hexagonal_spacing(r);
+            // The site of row 0 at x = a/4, and the sites within two supports of it.
+            let centre = Vector::<D>::from_fn(|d, _| if d == 0 { 0.25 * a } else { 0.5 * dy });
+            let reach = 2.0 * kernel.support();
+            let lo: Vec<Real> = (0..D).map(|d| centre[d] - reach).collect();
+            let hi: Vec<Real> = (0..D).map(|d| centre[d] + reach).collect();
+            let mut sum = 0.0;
+            hexagonal_sites::<D>(&lo, &hi, r, |x| sum += kernel.w(&(x - centre)));
+            1.0 / sum
+        }
+    }
+}
+
 /// Fluid particle volume `1 / Σ_lattice W`: the volume at which a particle inside a block of the sampling lattice
 /// (spacing `2r`) has exactly the rest density.
 pub fn lattice_volume<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
@@ -173,6 +244,10 @@ pub fn wall_offset<const D: usize>(kernel: &CubicSpline<D>, r: Real) -> Real {
 /// axis whose gap is at least half a particle radius.
 pub fn fluid_block_gaps(scene: &Scene) -> Vec<String> {
     const AXES: [&str; 3] = ["x", "y", "z"];
+    if scene.lattice == Lattice::Hexagonal {
+        // A block takes the sites of the fixed lattice inside it, and walls take theirs: no gap between them.
+        return Vec::new();
+    }
     let s = 2.0 * scene.particle_radius;
     let mut out = Vec::new();
     for (k, b) in scene.fluid_blocks.iter().enumerate() {
@@ -205,7 +280,7 @@ pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
             .unwrap_or_else(Vector::<D>::zeros);
         let mut rng = ChaCha8Rng::seed_from_u64(k as u64);
         let noise = b.velocity_noise.unwrap_or(0.0);
-        lattice::<D>(&b.min, &b.max, scene.particle_radius, |x| {
+        let add = |x: Vector<D>| {
             if b.overlap_bodies || !scene.porous_bodies.iter().any(|p| p.shape.contains(&x)) {
                 out.position.push(x);
                 out.velocity.push(if noise > 0.0 {
@@ -214,7 +289,11 @@ pub fn sample_fluid<const D: usize>(scene: &Scene) -> FluidSample<D> {
                     v
                 });
             }
-        });
+        };
+        match scene.lattice {
+            Lattice::Square => lattice::<D>(&b.min, &b.max, scene.particle_radius, add),
+            Lattice::Hexagonal => hexagonal_sites::<D>(&b.min, &b.max, scene.particle_radius, add),
+        }
     }
     for body in scene.porous_bodies.iter().filter(|b| b.saturated) {
         for x in pore_fluid::<D>(body, scene.particle_radius) {
@@ -341,7 +420,8 @@ impl Shape {
     }
 }
 
-/// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`]),
+/// Boundary sample positions of all walls, the layers moved away from the fluid by `offset` ([`wall_offset`];
+/// unused on the hexagonal lattice, whose walls continue the fluid's lattice),
 /// and the range of samples of each wall in scene order; volumes are computed by the solver (Akinci et al. 2012).
 /// Moving boxes are sampled where their path puts them at `t = 0`.
 pub fn sample_boundaries<const D: usize>(
@@ -354,14 +434,15 @@ pub fn sample_boundaries<const D: usize>(
     let mut ranges = Vec::new();
     for wall in &scene.boundaries {
         let start = out.len();
+        if scene.lattice == Lattice::Hexagonal {
+            hexagonal_wall::<D>(wall, r, thickness, |x| out.push(x));
+            ranges.push(start..out.len());
+            continue;
+        }
         match wall {
             Boundary::Tank(t) => {
                 // The lattice of the expanded box, keeping the points outside the inner box.
-                let lo: Vec<Real> = t.min.iter().map(|x| x - thickness).collect();
-                let mut hi: Vec<Real> = t.max.iter().map(|x| x + thickness).collect();
-                if t.open_top {
-                    hi[D - 1] = t.max[D - 1];
-                }
+                let (lo, hi) = grown_tank::<D>(t, thickness);
                 lattice::<D>(&lo, &hi, r, |mut x| {
                     if (0..D).any(|d| x[d] < t.min[d] || x[d] > t.max[d]) {
                         for d in 0..D {
@@ -395,6 +476,49 @@ pub fn sample_boundaries<const D: usize>(
         ranges.push(start..out.len());
     }
     (out, ranges)
+}
+
+/// A tank's box grown by the wall `thickness` on every side but an open top: the region its walls sample.
+fn grown_tank<const D: usize>(t: &TankShape, thickness: Real) -> (Vec<Real>, Vec<Real>) {
+    let lo = t.min.iter().map(|x| x - thickness).collect();
+    let mut hi: Vec<Real> = t.max.iter().map(|x| x + thickness).collect();
+    if t.open_top {
+        hi[D - 1] = t.max[D - 1];
+    }
+    (lo, hi)
+}
+
+/// The hexagonal lattice's sites ([`hexagonal_sites`]) of one wall, `thickness` deep: a tank's sites in the box
+/// grown by `thickness` (not above an open top) outside its interior, an obstacle's sites inside it within
+/// `thickness` of a face. No offset: the walls continue the fluid's lattice (module docs).
+fn hexagonal_wall<const D: usize>(
+    wall: &Boundary,
+    r: Real,
+    thickness: Real,
+    mut f: impl FnMut(Vector<D>),
+) {
+    let outside =
+        |x: &Vector<D>, lo: &[Real], hi: &[Real]| (0..D).any(|d| x[d] < lo[d] || x[d] >= hi[d]);
+    match wall {
+        Boundary::Tank(t) => {
+            let (lo, hi) = grown_tank::<D>(t, thickness);
+            hexagonal_sites::<D>(&lo, &hi, r, |x| {
+                if outside(&x, &t.min, &t.max) {
+                    f(x)
+                }
+            });
+        }
+        Boundary::Box(_) | Boundary::MovingBox(_) => {
+            let b = wall.obstacle_at(0.0).expect("an obstacle");
+            let lo: Vec<Real> = b.min.iter().map(|x| x + thickness).collect();
+            let hi: Vec<Real> = b.max.iter().map(|x| x - thickness).collect();
+            hexagonal_sites::<D>(&b.min, &b.max, r, |x| {
+                if outside(&x, &lo, &hi) {
+                    f(x)
+                }
+            });
+        }
+    }
 }
 
 #[cfg(test)]
@@ -494,5 +618,108 @@ mod tests {
         )));
         assert_eq!(apart.position.len(), 100);
         assert_eq!(overlapping.position.len(), 200);
+    }
+
+    #[test]
+    fn the_hexagonal_lattice_has_six_neighbours_at_one_spacing_and_the_square_lattices_area_per_site(
+    ) {
+        let r = 0.01;
+        let (a, dy) = hexagonal_spacing(r);
+        assert!((a * dy - 4.0 * r * r).abs() < 1e-15 && (dy / a - 0.75_f64.sqrt()).abs() < 1e-15);
+        let mut sites = Vec::new();
+        hexagonal_sites::<2>(&[-0.3, -0.2], &[0.5, 0.6], r, |x| sites.push(x));
+        // Sites per area: 1/(2r)², up to the rows and columns cut at the edges (at most one per unit length of
+        // perimeter and spacing).
+        let (area, perimeter) = (0.8 * 0.8, 3.2);
+        let expected = area / (4.0 * r * r);
+        assert!(
+            (sites.len() as Real - expected).abs() <= perimeter / dy,
+            "{} sites, {expected} expected",
+            sites.len()
+        );
+        for x in sites
+            .iter()
+            .filter(|x| x[0].abs() < 0.1 && x[1].abs() < 0.1)
+        {
+            let mut distances: Vec<Real> = sites
+                .iter()
+                .map(|y| (y - x).norm())
+                .filter(|&d| d > 0.0)
+                .collect();
+            distances.sort_by(Real::total_cmp);
+            assert!(
+                distances[..6].iter().all(|d| (d - a).abs() < 1e-12),
+                "{:?}",
+                &distances[..7]
+            );
+            assert!((distances[6] - 3.0_f64.sqrt() * a).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn fluid_next_to_hexagonal_walls_sees_the_whole_lattice() {
+        // A block filling the lower part of a tank, on the hexagonal lattice: blocks and walls are parts of one
+        // lattice, so every fluid particle farther than H below the free surface has the density of the infinite
+        // lattice (`V_f Σ W = 1`) and a zero kernel-gradient sum, next to the walls and in the corners as well.
+        let scene = Scene::from_json(
+            r#"{"dim": 2, "particle_radius": 0.01, "end_time": 0.1, "lattice": "hexagonal",
+                "fluid_blocks": [{"min": [0, 0], "max": [0.23, 0.3]}],
+                "boundaries": [{"tank": {"min": [0, 0], "max": [0.23, 0.5], "open_top": true}}]}"#,
+        )
+        .unwrap();
+        let r = scene.particle_radius;
+        let kernel = CubicSpline::<2>::for_particle_radius(r);
+        let v_f = fluid_volume(Lattice::Hexagonal, &kernel, r);
+        let fluid = sample_fluid::<2>(&scene).position;
+        let (walls, ranges) = sample_boundaries::<2>(&scene, 0.0);
+        assert_eq!(ranges, vec![0..walls.len()]);
+        let all: Vec<Vector<2>> = fluid.iter().chain(&walls).copied().collect();
+        let (a, _) = hexagonal_spacing(r);
+        let top = fluid.iter().map(|x| x[1]).fold(Real::MIN, Real::max);
+        let mut checked = 0;
+        for x in &fluid {
+            let nearest = all
+                .iter()
+                .map(|y| (y - x).norm())
+                .filter(|&d| d > 0.0)
+                .fold(Real::MAX, Real::min);
+            assert!(
+                (nearest - a).abs() < 1e-12,
+                "a fluid particle {nearest} m from its nearest neighbour"
+            );
+            assert!(
+                x[0] > 0.0 && x[0] < 0.23 && x[1] > 0.0,
+                "fluid outside the tank at {x:?}"
+            );
+            if top - x[1] < kernel.support() {
+                continue;
+            }
+            let density: Real = all.iter().map(|y| v_f * kernel.w(&(x - y))).sum();
+            let gradient: Vector<2> = all.iter().map(|y| kernel.grad_w(&(x - y)) * v_f).sum();
+            assert!(
+                (density - 1.0).abs() < 1e-12,
+                "V_f Σ W = {density} at {x:?}"
+            );
+            assert!(
+                gradient.norm() * kernel.support() < 1e-12,
+                "Σ V ∇W = {gradient:?} at {x:?}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 100, "{checked} particles checked");
+        // The walls are H thick: every site within H of the fluid belongs to the fluid or to a wall.
+        let mut lattice = Vec::new();
+        hexagonal_sites::<2>(&[-0.1, -0.1], &[0.33, 0.5], r, |x| lattice.push(x));
+        for site in lattice {
+            // Below the block's top (above it is air).
+            let near_fluid =
+                site[1] < 0.3 && fluid.iter().any(|x| (x - site).norm() < kernel.support());
+            if near_fluid {
+                assert!(
+                    all.iter().any(|y| (y - site).norm() < 1e-12),
+                    "site {site:?} is empty"
+                );
+            }
+        }
     }
 }

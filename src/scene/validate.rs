@@ -1,6 +1,6 @@
 //! Range checks for every scene value, each error naming the field and the allowed range.
 
-use super::{BodyKind, Boundary, Keyframe, Scene, SceneError, Settle, Shape, TimeStep};
+use super::{BodyKind, Boundary, Keyframe, Lattice, Scene, SceneError, Settle, Shape, TimeStep};
 use crate::math::Real;
 
 /// Largest number of particles a scene may create (a guard against a radius typo that would exhaust memory).
@@ -238,6 +238,27 @@ fn settle_phase(s: &Scene, settle: &Settle) -> Result<(), SceneError> {
     }
 }
 
+/// `lattice: hexagonal`: a 2D scene, and none of the parts still sampled on the square lattice (the solids and
+/// pore water of porous bodies, the particles an inflow adds).
+fn hexagonal_lattice(s: &Scene) -> Result<(), SceneError> {
+    let unsupported = if s.dim != 2 {
+        Some("is a 2D lattice; 3D scenes use `square` (the cubic lattice)".to_string())
+    } else if !s.porous_bodies.is_empty() {
+        Some("does not cover porous bodies yet (their solids and pore water are sampled on the square lattice); use `square`".to_string())
+    } else if !s.inflows.is_empty() {
+        Some(
+            "does not cover inflows yet (they add particles on the square lattice); use `square`"
+                .to_string(),
+        )
+    } else {
+        None
+    };
+    match unsupported {
+        Some(why) => Err(SceneError::invalid("lattice", format!("`hexagonal` {why}"))),
+        None => Ok(()),
+    }
+}
+
 pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     if s.dim != 2 && s.dim != 3 {
         return Err(SceneError::invalid(
@@ -255,6 +276,9 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     }
     if let Some(settle) = &s.settle {
         settle_phase(s, settle)?;
+    }
+    if s.lattice == Lattice::Hexagonal {
+        hexagonal_lattice(s)?;
     }
     match &s.time_step {
         TimeStep::Fixed(dt) => {

@@ -1188,6 +1188,19 @@ impl<const D: usize> Simulation<D> {
     }
 
     fn solve_pressure_on_pool(&mut self, dt: Real) -> pressure::PressureStats {
+        if self.settings.pressure.smooth_warm_start {
+            let mut p = std::mem::take(&mut self.fluid.pressure);
+            let mut wall_p = std::mem::take(&mut self.boundary.pressure);
+            let w_zero = self.kernel.w_zero();
+            pressure::smooth_warm_start(
+                &self.pressure_view(&self.v_star),
+                w_zero,
+                &mut p,
+                &mut wall_p,
+            );
+            self.fluid.pressure = p;
+            self.boundary.pressure = wall_p;
+        }
         let sets = [
             std::mem::take(&mut self.fluid.pressure),
             std::mem::take(&mut self.boundary.pressure),

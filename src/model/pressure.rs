@@ -446,6 +446,67 @@ pub enum Target {
     },
 }
 
+/// Replaces the warm start of the fluid and wall pressures by its Shepard average, `p_i ← Σ_j V_j W_ij p_j /
+/// Σ_j V_j W_ij` over the fluid and wall samples around each (self included; a wall sample averages itself and
+/// the fluid around it). Our addition, not in the paper; `PressureSolverSettings::smooth_warm_start`.
+///
+/// **Why.** Pressures that alternate from particle to particle (row by row, or in a checkerboard) are in the
+/// null space of the symmetric pressure gradient on a regular lattice: by the mirror symmetry of each
+/// neighbourhood they exert no force, so they are in the null space of `A = D·G` too, and relaxed Jacobi, whose
+/// update is the residual divided by a diagonal that is not uniform (it is smaller at walls and at the free
+/// surface), adds to them in every solve and never takes them out; the warm start carries them from step to step.
+/// They do not move the water but they are what a per-particle pressure shows: in the quick water column on the
+/// hexagonal lattice (tolerance 1e-6), after 0.06 s, row-alternating pressures of ±2–6 % of `ρ g L` growing with
+/// depth (RMS 3.5 % against 2.0 % with the smoothed start), after 8 s of settling and 1 s at rest 6.3 % against
+/// 1.5 %. The Shepard average damps these modes and keeps smooth fields (it is exact for a constant and, in the
+/// bulk of a regular lattice, for a linear field); the solve then rebuilds whatever the density constraint does
+/// need, so the converged pressure still meets the tolerance, and from a better start: at tolerance 1e-7 the
+/// same column takes 304 Jacobi iterations a step against 1294 (RMS 1.4 % against 2.0 %). On a disordered
+/// packing the alternating modes are only nearly null and carry the forces the packing needs, so the solve has to
+/// rebuild them every step: the column started on the square lattice takes 1249 iterations a step against 181,
+/// for 5.4 % against 5.6 %. Hence off by default, for scenes that keep their lattice. The skeletons' pore
+/// pressures are left as they are.
+pub fn smooth_warm_start<const D: usize>(
+    fluid: &FluidView<'_, D>,
+    w_zero: Real,
+    p: &mut [Real],
+    wall_p: &mut [Real],
+) {
+    let volume = |i: usize| fluid.mass[i] / fluid.density[i];
+    let walls = &fluid.walls;
+    let smooth_fluid: Vec<Real> = (0..p.len())
+        .into_par_iter()
+        .map(|i| {
+            let (mut sum, mut weight) = (volume(i) * w_zero * p[i], volume(i) * w_zero);
+            for (j, w) in fluid.fluid.kernels(i) {
+                sum += volume(j) * w * p[j];
+                weight += volume(j) * w;
+            }
+            for (b, w) in walls.from_fluid.kernels(i) {
+                sum += walls.volume[b] * w * wall_p[b];
+                weight += walls.volume[b] * w;
+            }
+            sum / weight
+        })
+        .collect();
+    let smooth_walls: Vec<Real> = (0..wall_p.len())
+        .into_par_iter()
+        .map(|b| {
+            let (mut sum, mut weight) = (
+                walls.volume[b] * w_zero * wall_p[b],
+                walls.volume[b] * w_zero,
+            );
+            for (i, w) in walls.to_fluid.kernels(b) {
+                sum += volume(i) * w * p[i];
+                weight += volume(i) * w;
+            }
+            sum / weight
+        })
+        .collect();
+    p.copy_from_slice(&smooth_fluid);
+    wall_p.copy_from_slice(&smooth_walls);
+}
+
 /// Solves for the fluid pressures `p`, wall pressures `wall_p` and skeleton pore pressures `solid_p` (warm starts
 /// on entry) that make `target` zero and writes the fluid's pressure accelerations into `accel_out`.
 #[allow(clippy::too_many_arguments)] // three pressure sets and their outputs; bundling them would hide which is which

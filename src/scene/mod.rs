@@ -125,7 +125,7 @@ pub struct Scene {
 /// gradient is not zeroth-order consistent there, so each particle needs its own pressure to balance). Water
 /// sampled on the hexagonal lattice keeps its lattice below the free surface: measured in the quick
 /// `water_column_study` (r = 1 cm, 8 s of settling, 1 s at rest, tolerance 1e-7), per-particle pressure RMS
-/// 2.0 % of `ρ g L` against 5.6 % from the square lattice.
+/// 2.0 % of `ρ g L` (1.4 % with `pressure_solver.smooth_warm_start`) against 5.6 % (5.4 %) from the square lattice.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Lattice {
@@ -228,6 +228,11 @@ pub struct PressureSolverSettings {
     /// (DFSPH, Bender & Koschier 2015; see `Simulation::solve_divergence`). Absent (the default): no divergence
     /// solve. It keeps resting water quiet at the default density tolerance; it costs more Jacobi iterations.
     pub divergence_tolerance: Option<Real>,
+    /// Start each density solve from the Shepard average of the last step's pressures instead of the pressures
+    /// themselves (default off; see `model::pressure::smooth_warm_start`). It keeps the pressure field free of
+    /// the particle-to-particle alternation that relaxed Jacobi accumulates on regular lattices, and there it
+    /// saves iterations; on a disordered packing it costs iterations (the solve rebuilds what it takes out).
+    pub smooth_warm_start: bool,
 }
 
 impl Default for PressureSolverSettings {
@@ -239,6 +244,7 @@ impl Default for PressureSolverSettings {
             omega: 0.5,
             max_correction: 0.02,
             divergence_tolerance: None,
+            smooth_warm_start: false,
         }
     }
 }

@@ -1,6 +1,9 @@
 //! `water_column_study`: the fluid core against two known answers.
 //!
-//! (a) **Hydrostatic column.** A column of water in a tank settles for `settle_time` at `rest_viscosity` (the
+//! (a) **Hydrostatic column.** A column of water in a tank, sampled on the hexagonal lattice (`rest_lattice`;
+//!     the square lattice is unstable under pressure and rearranges into a disordered packing whose per-particle
+//!     pressures scatter by 4–6 % of `ρ g L`, see `Scene::lattice`), with the smoothed warm start
+//!     (`rest_smooth_warm_start`), settles for `settle_time` at `rest_viscosity` (the
 //!     scene's settling phase, `Scene::settle`) and then runs `rest_time` at the fluid's `viscosity`: the pressure
 //!     must follow `p = ρ g depth` (RMS error ≤ 3 % of `ρ g L`, leaving out `2H` at the top and bottom, where the
 //!     kernel support is cut by the free surface and the floor), the average density error must stay within the
@@ -15,8 +18,8 @@
 use porous_sph::math::{max_along, Real};
 use porous_sph::run::Observer;
 use porous_sph::scene::{
-    lattice_count, Boundary, FluidBlock, FluidMaterial, PressureSolverSettings, Scene, Settle,
-    TankShape, TimeStep, VelocitySolverSettings,
+    lattice_count, Boundary, FluidBlock, FluidMaterial, Lattice, PressureSolverSettings, Scene,
+    Settle, TankShape, TimeStep, VelocitySolverSettings,
 };
 use porous_sph::solver::{Simulation, StepStats};
 use porous_sph::study::{require_dim, require_parts, require_positive, Study, StudyConfig};
@@ -65,9 +68,19 @@ struct Config {
     /// the kinetic energy released when the sampling lattice rearranges under its own weight.
     rest_viscosity: Real,
     /// Pressure solver tolerance of the resting column. The velocity noise a solve leaves is about
-    /// `tolerance · L / Δt` (a smooth pressure error that the density criterion does not see), so resting water
-    /// within `1e-3 √(g L)` needs `tolerance ≲ 1e-3 √(g L) Δt / L`, about 1e-5 here.
+    /// `tolerance · L / Δt` on average (a smooth pressure error that the density criterion does not see), so
+    /// resting water within `1e-3 √(g L)` needs `tolerance ≲ 1e-3 √(g L) Δt / L`, about 1e-5 here; but the
+    /// criterion is an average, and single particles (at the free surface, at a wall) take one-step kicks of
+    /// several times that: at 1e-6 the quick column's largest speed was 0.3–1.0e-3 √(g L) over five widths and
+    /// settling times, at 1e-7 1.2e-4. Hence 1e-7.
     rest_pressure_tolerance: Real,
+    /// Sampling lattice of the resting column (`Scene::lattice`): `hexagonal` (2D only), the lattice that water
+    /// keeps under its own weight, or `square`, which rearranges into a disordered packing while it settles.
+    rest_lattice: Lattice,
+    /// Whether the resting column's density solves start from the Shepard-smoothed pressures of the last step
+    /// (`PressureSolverSettings::smooth_warm_start`), which keeps out the row-alternating pressures that relaxed
+    /// Jacobi accumulates on a lattice.
+    rest_smooth_warm_start: bool,
     /// CFL number of the adaptive time step.
     cfl: Real,
     /// Largest time step in seconds.
@@ -94,7 +107,9 @@ impl Default for Config {
             viscosity: 0.01,
             pressure_tolerance: 5e-4,
             rest_viscosity: 1.0,
-            rest_pressure_tolerance: 1e-6,
+            rest_pressure_tolerance: 1e-7,
+            rest_lattice: Lattice::Hexagonal,
+            rest_smooth_warm_start: true,
             cfl: 0.4,
             max_dt: 2e-3,
             cg_tolerance: 1e-4,
@@ -139,6 +154,12 @@ impl StudyConfig for Config {
             ("cg_tolerance", self.cg_tolerance),
         ])?;
         require_parts(&self.parts, &PARTS)?;
+        if self.dim != 2 && self.rest_lattice == Lattice::Hexagonal {
+            return Err(format!(
+                "config field `rest_lattice` is `hexagonal`, a 2D lattice, but `dim` is {}; use `square`",
+                self.dim
+            ));
+        }
         if self.tank_length < 2.0 * self.column_width {
             return Err(format!(
                 "config field `tank_length` must be at least 2 × column_width = {} (got {})",
@@ -221,11 +242,12 @@ impl<const D: usize> Observer<D> for Probe {
 
 fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
     let case = "hydrostatic";
-    let scene = Scene {
+    let mut scene = Scene {
         settle: Some(Settle {
             time: c.settle_time,
             viscosity: c.rest_viscosity,
         }),
+        lattice: c.rest_lattice,
         ..scene(
             c,
             c.sampled_width(),
@@ -234,6 +256,7 @@ fn hydrostatic<const D: usize>(study: &mut Study, c: &Config) {
             c.rest_pressure_tolerance,
         )
     };
+    scene.pressure_solver.smooth_warm_start = c.rest_smooth_warm_start;
     let mut probe = Probe::default();
     let Some(sim) = study.simulate::<D>(case, &scene, &mut [&mut probe]) else {
         return;

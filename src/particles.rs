@@ -28,7 +28,8 @@ impl Phase {
     }
 }
 
-/// Fluid particles. Volumes are `V_f = 1/Σ_lattice W ≈ (2r)^D` and masses `ρ_f⁰ V_f` (see `scene::lattice_volume`).
+/// Fluid particles. Volumes are `V_f = 1/Σ_lattice W ≈ (2r)^D` over the scene's sampling lattice and masses
+/// `ρ_f⁰ V_f` (see `scene::fluid_volume`).
 #[derive(Clone, Debug, Default)]
 pub struct FluidParticles<const D: usize> {
     /// Stable particle ids.
@@ -165,12 +166,14 @@ impl<const D: usize> SolidParticles<D> {
     }
 }
 
-/// Wall samples (static, or moving with a kinematic wall) with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`.
+/// Wall samples (static, or moving with a kinematic wall) with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`
+/// on the square lattice, and the fluid's volume on the hexagonal one, whose walls continue the fluid's lattice
+/// (`scene::sampling`).
 #[derive(Clone, Debug, Default)]
 pub struct BoundaryParticles<const D: usize> {
     /// Positions of the wall samples.
     pub position: Vec<Vector<D>>,
-    /// Akinci volumes.
+    /// Volumes (Akinci, or the fluid's on the hexagonal lattice).
     pub volume: Vec<Real>,
     /// Wall pressures from the last pressure solve (the walls are part of the pressure system).
     pub pressure: Vec<Real>,

@@ -1188,24 +1188,16 @@ impl<const D: usize> Simulation<D> {
     }
 
     fn solve_pressure_on_pool(&mut self, dt: Real) -> pressure::PressureStats {
-        if self.settings.pressure.smooth_warm_start {
-            let mut p = std::mem::take(&mut self.fluid.pressure);
-            let mut wall_p = std::mem::take(&mut self.boundary.pressure);
-            let w_zero = self.kernel.w_zero();
-            pressure::smooth_warm_start(
-                &self.pressure_view(&self.v_star),
-                w_zero,
-                &mut p,
-                &mut wall_p,
-            );
-            self.fluid.pressure = p;
-            self.boundary.pressure = wall_p;
-        }
-        let sets = [
+        let mut sets = [
             std::mem::take(&mut self.fluid.pressure),
             std::mem::take(&mut self.boundary.pressure),
             std::mem::take(&mut self.solid.pressure),
         ];
+        if self.settings.pressure.smooth_warm_start {
+            let [p, wall_p, _] = &mut sets;
+            let view = self.pressure_view(&self.v_star);
+            pressure::smooth_warm_start(&view, self.kernel.w_zero(), p, wall_p);
+        }
         let (stats, [p, wall_p, solid_p]) =
             self.run_pressure_solve(dt, pressure::Target::Density, sets);
         self.fluid.pressure = p;

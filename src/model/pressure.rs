@@ -2,7 +2,7 @@
 //! `Δt² ∇²p = ρ⁰ − ρ*`, solved with relaxed Jacobi and pressure clamped at zero (only compression acts).
 //!
 //! **Walls are part of the pressure system.** Each wall sample `b` is a particle of mass `m_b = ρ⁰ V_b` (Akinci
-//! volume) and density `ρ⁰` that never moves, with its own unknown pressure `p_b ≥ 0` and its own row: the fluid
+//! volume; the fluid's volume on the hexagonal lattice, `scene::sampling`) and density `ρ⁰` that never moves, with its own unknown pressure `p_b ≥ 0` and its own row: the fluid
 //! may not change the wall's density (impermeability, `Dρ_b/Dt = 0`). The fluid feels the wall through the same
 //! symmetric pair force as another fluid particle. Written in the pressure-acceleration form:
 //! ```text
@@ -120,7 +120,7 @@ pub struct PressureWorkspace<const D: usize> {
     pore_weight: Vec<Real>,
 }
 
-/// Samples that carry a pressure of their own but do not move during the solve: wall samples (Akinci volumes)
+/// Samples that carry a pressure of their own but do not move during the solve: wall samples (volumes `V_b`)
 /// or the skeleton of fixed porous bodies (volumes `(1 − φ_k) V_k`). The fluid feels each as a particle of mass
 /// `ρ⁰ V` and density `ρ⁰`.
 #[derive(Clone, Copy)]

@@ -55,6 +55,25 @@ fn expect_rejected(name: &str, text: &str, needle: &str) {
     }
 }
 
+/// `expect_rejected` for each `(name, scene text, needle)`.
+fn expect_all_rejected(cases: &[(&str, String, &str)]) {
+    for (name, text, needle) in cases {
+        expect_rejected(name, text, needle);
+    }
+}
+
+/// `porous check` accepts the scene `text` (exit code 0).
+fn expect_accepted(name: &str, text: &str) {
+    let path = scene_file(name, text);
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{name}: {msg}");
+}
+
+/// The good scene with the top-level fields `extra` (JSON members, without braces) added.
+fn with_fields(extra: &str) -> String {
+    variant("\"boundaries\"", &format!("{extra}, \"boundaries\""))
+}
+
 #[test]
 fn the_good_scene_is_accepted() {
     let path = scene_file("good", GOOD);
@@ -132,17 +151,12 @@ fn malformed_scenes_are_rejected_with_exit_code_2() {
         ),
     ];
     assert!(cases.len() >= 10);
-    for (name, text, needle) in &cases {
-        expect_rejected(name, text, needle);
-    }
+    expect_all_rejected(&cases);
 }
 
 /// The good scene with one porous body whose JSON is `body`.
 fn with_body(body: &str) -> String {
-    variant(
-        "\"boundaries\"",
-        &format!("\"porous_bodies\": [{body}], \"boundaries\""),
-    )
+    with_fields(&format!("\"porous_bodies\": [{body}]"))
 }
 
 #[test]
@@ -340,113 +354,98 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "explicitly",
         ),
     ];
-    for (name, text, needle) in &cases {
-        expect_rejected(name, text, needle);
-    }
+    expect_all_rejected(&cases);
 }
 
 #[test]
 fn malformed_inflows_and_drains_are_rejected_with_exit_code_2() {
-    let with = |extra: &str| variant("\"boundaries\"", &format!("{extra}, \"boundaries\""));
     let inflow = r#""inflows": [{"min": [0.0, 0.0], "max": [0.1, 0.3], "level": 0.2}]"#;
-    let path = scene_file("good_inflow", &with(inflow));
-    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
-    assert_eq!(code, 0, "{msg}");
+    expect_accepted("good_inflow", &with_fields(inflow));
     let cases: Vec<(&str, String, &str)> = vec![
         (
             "level_above_region",
-            with(&inflow.replace("0.2}", "0.5}")),
+            with_fields(&inflow.replace("0.2}", "0.5}")),
             "inflows[0].level",
         ),
         (
             "level_below_one_spacing",
-            with(&inflow.replace("0.2}", "0.01}")),
+            with_fields(&inflow.replace("0.2}", "0.01}")),
             "inflows[0].level",
         ),
         (
             "missing_level",
-            with(&inflow.replace(", \"level\": 0.2", "")),
+            with_fields(&inflow.replace(", \"level\": 0.2", "")),
             "level",
         ),
         (
             "inflow_wrong_dimension",
-            with(&inflow.replace("[0.1, 0.3]", "[0.1, 0.3, 0.1]")),
+            with_fields(&inflow.replace("[0.1, 0.3]", "[0.1, 0.3, 0.1]")),
             "inflows[0].max",
         ),
         (
             "inverted_drain",
-            with(r#""drains": [{"min": [0.3, 0.0], "max": [0.2, 0.3]}]"#),
+            with_fields(r#""drains": [{"min": [0.3, 0.0], "max": [0.2, 0.3]}]"#),
             "drains[0].max",
         ),
         (
             "drain_over_inflow",
-            with(&format!(
+            with_fields(&format!(
                 r#"{inflow}, "drains": [{{"min": [0.05, 0.0], "max": [0.2, 0.3]}}]"#
             )),
             "drains[0]",
         ),
         (
             "unknown_drain_field",
-            with(r#""drains": [{"min": [0.3, 0.0], "max": [0.4, 0.3], "rate": 1}]"#),
+            with_fields(r#""drains": [{"min": [0.3, 0.0], "max": [0.4, 0.3], "rate": 1}]"#),
             "rate",
         ),
     ];
-    for (name, text, needle) in &cases {
-        expect_rejected(name, text, needle);
-    }
+    expect_all_rejected(&cases);
 }
 
 #[test]
 fn malformed_settling_phases_are_rejected_with_exit_code_2() {
-    let with = |extra: &str| variant("\"boundaries\"", &format!("{extra}, \"boundaries\""));
-    let path = scene_file("good_settle", &with(r#""settle": {"time": 0.01}"#));
-    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
-    assert_eq!(code, 0, "{msg}");
+    expect_accepted("good_settle", &with_fields(r#""settle": {"time": 0.01}"#));
     let cases: Vec<(&str, String, &str)> = vec![
         (
             "zero_settle_time",
-            with(r#""settle": {"time": 0}"#),
+            with_fields(r#""settle": {"time": 0}"#),
             "settle.time",
         ),
         (
             "missing_settle_time",
-            with(r#""settle": {"viscosity": 1}"#),
+            with_fields(r#""settle": {"viscosity": 1}"#),
             "time",
         ),
         (
             "negative_settle_viscosity",
-            with(r#""settle": {"time": 1, "viscosity": -1}"#),
+            with_fields(r#""settle": {"time": 1, "viscosity": -1}"#),
             "settle.viscosity",
         ),
         (
             "unknown_settle_field",
-            with(r#""settle": {"time": 1, "damping": 20}"#),
+            with_fields(r#""settle": {"time": 1, "damping": 20}"#),
             "damping",
         ),
         (
             "settle_with_inflow",
-            with(
+            with_fields(
                 r#""settle": {"time": 1}, "inflows": [{"min": [0.0, 0.0], "max": [0.1, 0.3], "level": 0.2}]"#,
             ),
             "`settle`",
         ),
     ];
-    for (name, text, needle) in &cases {
-        expect_rejected(name, text, needle);
-    }
+    expect_all_rejected(&cases);
 }
 
 #[test]
 fn hexagonal_sampling_outside_its_scope_is_rejected_with_exit_code_2() {
-    let with = |extra: &str| variant("\"boundaries\"", &format!("{extra}, \"boundaries\""));
-    let path = scene_file("good_hexagonal", &with(r#""lattice": "hexagonal""#));
-    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
-    assert_eq!(code, 0, "{msg}");
+    expect_accepted("good_hexagonal", &with_fields(r#""lattice": "hexagonal""#));
     let body = r#""porous_bodies": [{"shape": {"box": {"min": [0.0, 0.0], "max": [0.1, 0.1]}}, "porosity": 0.5, "solid_density": 1500.0}]"#;
     let cases: Vec<(&str, String, &str)> = vec![
         (
             "unknown_lattice",
-            with(r#""lattice": "triangular""#),
+            with_fields(r#""lattice": "triangular""#),
             "triangular",
         ),
         (
@@ -458,20 +457,18 @@ fn hexagonal_sampling_outside_its_scope_is_rejected_with_exit_code_2() {
         ),
         (
             "hexagonal_with_porous_body",
-            with(&format!(r#""lattice": "hexagonal", {body}"#)),
+            with_fields(&format!(r#""lattice": "hexagonal", {body}"#)),
             "`hexagonal` does not cover porous bodies",
         ),
         (
             "hexagonal_with_inflow",
-            with(
+            with_fields(
                 r#""lattice": "hexagonal", "inflows": [{"min": [0.0, 0.0], "max": [0.1, 0.3], "level": 0.2}]"#,
             ),
             "`hexagonal` does not cover inflows",
         ),
     ];
-    for (name, text, needle) in &cases {
-        expect_rejected(name, text, needle);
-    }
+    expect_all_rejected(&cases);
 }
 
 #[test]

@@ -168,8 +168,6 @@ pub struct ElasticSolid<const D: usize> {
     rotation: Vec<Matrix<D>>,
     /// Stresses `P_k = R_k σ_k` of the last update.
     stress: Vec<Matrix<D>>,
-    /// The particle `k` each slot (k, l) belongs to.
-    owner: Vec<u32>,
     /// Rest offsets `X_kl = X_l − X_k` per slot.
     rest_offset: Vec<Vector<D>>,
     /// Hourglass weights `c_kl = V_k V_l W(X_kl) / |X_kl|²` per slot (0 for `l = k`).
@@ -178,8 +176,38 @@ pub struct ElasticSolid<const D: usize> {
     hourglass: Vec<Real>,
     /// The hourglass energy's Hessian diagonal (a multiple of `I`) per particle.
     hourglass_diagonal: Vec<Real>,
-    /// Hourglass forces at the positions of the last update.
-    hourglass_force: Vec<Vector<D>>,
+    /// `V_l g_kl` per slot: the weights of `F_k` (see [`deformation_gradient`](Self::deformation_gradient)).
+    weighted_grad: Vec<Vector<D>>,
+    /// `g_lk` per slot (k, l): the reverse slot's gradient, stored in this slot's order so that the force's second
+    /// sum streams it.
+    reverse_grad: Vec<Vector<D>>,
+    /// Slots per particle in the padded per-slot buffers (the largest neighbourhood).
+    stride: usize,
+    /// For each slot (k, l), the padded index `l · stride + i` of the reverse slot (l, k).
+    reverse_padded: Vec<u32>,
+    /// The forces at the positions of the last update (elastic and hourglass).
+    force: Vec<Vector<D>>,
+    /// Buffers of the stiffness products.
+    buffers: ProductBuffers<D>,
+}
+
+/// The per-particle and per-slot intermediates of one application of the elastic operator: `Q_k = V_k P_k − B_k`
+/// and the hourglass bond terms `w_kl` (padded to `stride` slots per particle).
+#[derive(Debug, Default)]
+struct OperatorBuffers<const D: usize> {
+    q: Vec<Matrix<D>>,
+    w: Vec<Vector<D>>,
+}
+
+/// [`OperatorBuffers`] of the stiffness products, reused by every CG iteration (nothing is allocated there once
+/// warm). A product borrows them for its duration; products of one solid never run concurrently.
+#[derive(Debug, Default)]
+struct ProductBuffers<const D: usize>(std::sync::Mutex<OperatorBuffers<D>>);
+
+impl<const D: usize> Clone for ProductBuffers<D> {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
 }
 
 impl<const D: usize> ElasticSolid<D> {
@@ -210,7 +238,7 @@ impl<const D: usize> ElasticSolid<D> {
             neighbor.extend(own);
             offset.push(neighbor.len());
         }
-        let reverse = (0..n)
+        let reverse: Vec<u32> = (0..n)
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
             .flat_map_iter(|k| {
@@ -268,6 +296,19 @@ impl<const D: usize> ElasticSolid<D> {
                 }
             })
             .collect();
+        let weighted_grad = (0..neighbor.len())
+            .map(|s| grad[s] * volume[neighbor[s] as usize])
+            .collect();
+        let reverse_grad = reverse.iter().map(|&b| grad[b as usize]).collect();
+        let stride = (0..n).map(|k| offset[k + 1] - offset[k]).max().unwrap_or(0);
+        let reverse_padded = reverse
+            .iter()
+            .map(|&b| {
+                let b = b as usize;
+                let l = owner[b] as usize;
+                (l * stride + b - offset[l]) as u32
+            })
+            .collect();
         Self {
             volume: volume.to_vec(),
             lame: lame.to_vec(),
@@ -281,12 +322,16 @@ impl<const D: usize> ElasticSolid<D> {
             grad_sum,
             rotation: vec![Matrix::<D>::identity(); n],
             stress: vec![Matrix::<D>::zeros(); n],
-            owner,
             rest_offset,
             hourglass_weight,
             hourglass: vec![0.0; n],
             hourglass_diagonal: vec![0.0; n],
-            hourglass_force: vec![Vector::<D>::zeros(); n],
+            weighted_grad,
+            reverse_grad,
+            stride,
+            reverse_padded,
+            force: vec![Vector::<D>::zeros(); n],
+            buffers: ProductBuffers::default(),
         }
     }
 
@@ -357,15 +402,16 @@ impl<const D: usize> ElasticSolid<D> {
     /// `w_kl = α_k μ_k c_kl d_kl(u)` and `B_k = Σ_l w_kl X_klᵀ`,
     /// `∂E_hg/∂u_j = Σ_{k ∈ N(j)} (w_kj − V_j B_k g_kj) − Σ_l w_jl + B_j Σ_l V_l g_jl`.
     /// `f` holds the deformation gradients of `u` ([`deformation_gradients`](Self::deformation_gradients)).
+    #[cfg(test)]
     fn hourglass_gradient(&self, u: &[Vector<D>], f: &[Matrix<D>], out: &mut [Vector<D>]) {
         let mut w = vec![Vector::<D>::zeros(); self.neighbor.len()];
-        w.par_iter_mut()
-            .with_min_len(MIN_PARALLEL_LEN)
-            .enumerate()
-            .for_each(|(s, w)| {
-                let (k, l) = (self.owner[s] as usize, self.neighbor[s] as usize);
-                *w = (u[l] - u[k] - f[k] * self.rest_offset[s]) * self.hourglass_coefficient(k, s);
-            });
+        for k in 0..self.len() {
+            for s in self.slots(k) {
+                let l = self.neighbor[s] as usize;
+                w[s] =
+                    (u[l] - u[k] - f[k] * self.rest_offset[s]) * self.hourglass_coefficient(k, s);
+            }
+        }
         let b: Vec<Matrix<D>> = (0..self.len())
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
@@ -441,9 +487,85 @@ impl<const D: usize> ElasticSolid<D> {
         let mut f = Matrix::<D>::zeros();
         for s in self.slots(k) {
             let l = self.neighbor[s] as usize;
-            f += (x[l] - x[k]) * self.grad[s].transpose() * self.volume[l];
+            f += (x[l] - x[k]) * self.weighted_grad[s].transpose();
         }
         f
+    }
+
+    /// The elastic and hourglass force of a field `u` (positions, or velocities for the stiffness product), for
+    /// first Piola–Kirchhoff stresses `stress(k, F_k)` of its deformation gradients:
+    /// ```text
+    /// f_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm) − ∂E_hg/∂u_m = Q_m s_m − V_m Σ_l Q_l g_lm + Σ_l (w_ml − w_lm)
+    /// ```
+    /// with `Q_k = V_k P_k − B_k`, `w_kl = α_k μ_k c_kl d_kl(u)`, `B_k = Σ_l w_kl X_klᵀ` and `s_m = Σ_l V_l g_ml`
+    /// (the divergence of the stresses and the hourglass gradient of [`hourglass_gradient`](Self::hourglass_gradient)
+    /// in one pass over the slots). Calls `emit(m, f_m, &mut out[m])`. Two parallel passes over the particles, the
+    /// first writing `Q` and `w` into `buffers`, the second reading them; deterministic (every sum is over one
+    /// particle's slots, in order).
+    fn apply_operator(
+        &self,
+        u: &[Vector<D>],
+        stress: impl Fn(usize, &Matrix<D>) -> Matrix<D> + Sync,
+        buffers: &mut OperatorBuffers<D>,
+        out: &mut [Vector<D>],
+        emit: impl Fn(usize, Vector<D>, &mut Vector<D>) + Sync,
+    ) {
+        let n = self.len();
+        let hourglass = self.has_hourglass();
+        let OperatorBuffers { q, w } = buffers;
+        q.resize(n, Matrix::<D>::zeros());
+        let stride = if hourglass { self.stride } else { 0 };
+        w.resize(n * stride, Vector::<D>::zeros());
+        let first = |k: usize, qk: &mut Matrix<D>, wk: &mut [Vector<D>]| {
+            let slots = self.slots(k);
+            let uk = u[k];
+            let mut f = Matrix::<D>::zeros();
+            for s in slots.clone() {
+                f += (u[self.neighbor[s] as usize] - uk) * self.weighted_grad[s].transpose();
+            }
+            let mut b = Matrix::<D>::zeros();
+            if hourglass {
+                let a = self.hourglass[k] * self.lame[k].mu;
+                for (i, s) in slots.enumerate() {
+                    let x = &self.rest_offset[s];
+                    let d = u[self.neighbor[s] as usize] - uk - f * x;
+                    let bond = d * (a * self.hourglass_weight[s]);
+                    b += bond * x.transpose();
+                    wk[i] = bond;
+                }
+            }
+            *qk = stress(k, &f) * self.volume[k] - b;
+        };
+        if hourglass {
+            q.par_iter_mut()
+                .with_min_len(MIN_PARALLEL_LEN)
+                .zip(w.par_chunks_mut(stride).with_min_len(MIN_PARALLEL_LEN))
+                .enumerate()
+                .for_each(|(k, (qk, wk))| first(k, qk, wk));
+        } else {
+            q.par_iter_mut()
+                .with_min_len(MIN_PARALLEL_LEN)
+                .enumerate()
+                .for_each(|(k, qk)| first(k, qk, &mut []));
+        }
+        let (q, w) = (&*q, &*w);
+        out.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .enumerate()
+            .for_each(|(m, o)| {
+                let slots = self.slots(m);
+                let mut back = Vector::<D>::zeros();
+                for s in slots.clone() {
+                    back += q[self.neighbor[s] as usize] * self.reverse_grad[s];
+                }
+                let mut f = q[m] * self.grad_sum[m] - back * self.volume[m];
+                if hourglass {
+                    for (i, s) in slots.enumerate() {
+                        f += w[m * stride + i] - w[self.reverse_padded[s] as usize];
+                    }
+                }
+                emit(m, f, o);
+            });
     }
 
     /// The volume-weighted mean of `det F_k` at positions `x`: the body's current volume over its rest volume.
@@ -458,33 +580,37 @@ impl<const D: usize> ElasticSolid<D> {
     /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`. Returns the
     /// largest strain norm `‖ε_k‖`.
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
-        let grads = self.deformation_gradients(x);
-        let updated: Vec<(Matrix<D>, Matrix<D>, Real)> = (0..self.len())
-            .into_par_iter()
+        let mut rotation = std::mem::take(&mut self.rotation);
+        let mut stress = std::mem::take(&mut self.stress);
+        let largest = rotation
+            .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
-            .map(|k| {
-                let f = grads[k];
-                let r = polar_rotation(&f, &self.rotation[k]);
+            .zip(stress.par_iter_mut())
+            .enumerate()
+            .map(|(k, (r, p))| {
+                let f = self.deformation_gradient(k, x);
+                *r = polar_rotation(&f, r);
                 let rt_f = r.transpose() * f;
                 let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
                 let sigma =
                     self.lame[k].stress(&strain) - Matrix::<D>::identity() * self.bloating[k];
-                (r, r * sigma, strain.norm())
+                *p = *r * sigma;
+                strain.norm()
             })
-            .collect();
-        let mut largest: Real = 0.0;
-        for (k, (r, p, e)) in updated.into_iter().enumerate() {
-            self.rotation[k] = r;
-            self.stress[k] = p;
-            largest = largest.max(e);
-        }
-        if self.has_hourglass() {
-            let mut g = vec![Vector::<D>::zeros(); self.len()];
-            self.hourglass_gradient(x, &grads, &mut g);
-            for (f, g) in self.hourglass_force.iter_mut().zip(g) {
-                *f = -g;
-            }
-        }
+            .reduce(|| 0.0, Real::max);
+        self.rotation = rotation;
+        self.stress = stress;
+        let mut force = std::mem::take(&mut self.force);
+        let mut buffers = std::mem::take(&mut *self.buffers.0.lock().expect("unpoisoned"));
+        self.apply_operator(
+            x,
+            |k, _| self.stress[k],
+            &mut buffers,
+            &mut force,
+            |_, f, o| *o = f,
+        );
+        self.force = force;
+        *self.buffers.0.lock().expect("unpoisoned") = buffers;
         largest
     }
 
@@ -493,7 +619,9 @@ impl<const D: usize> ElasticSolid<D> {
         &self.stress[k]
     }
 
-    /// `out_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm)` for per-particle matrices `p` (stresses or their rates).
+    /// `out_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm)` for per-particle matrices `p` (stresses or their rates): the
+    /// reference form of [`apply_operator`](Self::apply_operator)'s stress part.
+    #[cfg(test)]
     fn divergence(&self, p: &[Matrix<D>], out: &mut [Vector<D>]) {
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
@@ -509,41 +637,30 @@ impl<const D: usize> ElasticSolid<D> {
             });
     }
 
-    /// The elastic forces `f(x)` for the stresses of the last [`update`](Self::update).
+    /// The elastic forces `f(x)` (elastic and hourglass) at the positions of the last [`update`](Self::update).
     pub fn forces(&self, out: &mut [Vector<D>]) {
-        self.divergence(&self.stress, out);
-        if self.has_hourglass() {
-            for (o, f) in out.iter_mut().zip(&self.hourglass_force) {
-                *o += f;
-            }
-        }
+        out.copy_from_slice(&self.force);
     }
 
     /// `out += K v`: the change of the forces per unit displacement `v`, with the rotations of the last update held.
     pub fn add_stiffness_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
-        let f_rate = self.deformation_gradients(v);
-        let rate: Vec<Matrix<D>> = (0..self.len())
-            .into_par_iter()
-            .with_min_len(MIN_PARALLEL_LEN)
-            .map(|k| {
-                let r = &self.rotation[k];
-                let rt_f = r.transpose() * f_rate[k];
-                r * self.lame[k].stress(&((rt_f + rt_f.transpose()) * 0.5))
-            })
-            .collect();
-        let mut kv = vec![Vector::<D>::zeros(); self.len()];
-        self.divergence(&rate, &mut kv);
-        if self.has_hourglass() {
-            let mut g = vec![Vector::<D>::zeros(); self.len()];
-            self.hourglass_gradient(v, &f_rate, &mut g);
-            for (k, g) in kv.iter_mut().zip(g) {
-                *k -= g;
-            }
-        }
-        out.par_iter_mut()
-            .with_min_len(MIN_PARALLEL_LEN)
-            .zip(kv)
-            .for_each(|(o, f)| *o += f);
+        self.apply_stiffness(v, out, |_, kv, o| *o += kv);
+    }
+
+    /// `emit(m, (K v)_m, &mut out[m])` for every particle `m` (the stresses `Ṗ_k = R_k σ(sym(R_kᵀ Ḟ_k))`).
+    fn apply_stiffness(
+        &self,
+        v: &[Vector<D>],
+        out: &mut [Vector<D>],
+        emit: impl Fn(usize, Vector<D>, &mut Vector<D>) + Sync,
+    ) {
+        let mut buffers = self.buffers.0.lock().expect("unpoisoned");
+        let rate = |k: usize, f: &Matrix<D>| {
+            let r = &self.rotation[k];
+            let rt_f = r.transpose() * f;
+            r * self.lame[k].stress(&((rt_f + rt_f.transpose()) * 0.5))
+        };
+        self.apply_operator(v, rate, &mut buffers, out, emit);
     }
 
     /// `K_mm`, the `D × D` diagonal blocks of `K`, added to `out`.
@@ -552,11 +669,11 @@ impl<const D: usize> ElasticSolid<D> {
     /// neighbour's `F_l` by `V_m a g_lmᵀ`; with `M_R(b) = R (μ (‖b‖² I + b bᵀ) + λ b bᵀ) Rᵀ` this gives
     /// `K_mm = −V_m (M_{R_m}(s_m) + V_m Σ_l V_l M_{R_l}(g_lm))`.
     pub fn add_stiffness_diagonal(&self, out: &mut [Matrix<D>]) {
+        // R (μ ‖b‖² I + (μ + λ) b bᵀ) Rᵀ = μ ‖b‖² I + (μ + λ) (R b)(R b)ᵀ, R being orthogonal.
         let block = |lame: &Lame, r: &Matrix<D>, b: &Vector<D>| {
-            let bb = b * b.transpose();
-            let inner = Matrix::<D>::identity() * (lame.mu * b.norm_squared())
-                + bb * (lame.mu + lame.lambda);
-            r * inner * r.transpose()
+            let rb = r * b;
+            Matrix::<D>::identity() * (lame.mu * b.norm_squared())
+                + rb * rb.transpose() * (lame.mu + lame.lambda)
         };
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
@@ -604,16 +721,11 @@ impl<const D: usize> VelocityTerm<D> for ElasticTerm<'_, D> {
     }
 
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {
-        let mut kv = vec![Vector::<D>::zeros(); self.held.len()];
-        self.solid.add_stiffness_product(&v[self.rows()], &mut kv);
-        out[self.rows()]
-            .par_iter_mut()
-            .with_min_len(MIN_PARALLEL_LEN)
-            .zip(kv)
-            .zip(self.held)
-            .for_each(|((o, f), &held)| {
-                if !held {
-                    *o += f * self.dt
+        let dt = self.dt;
+        self.solid
+            .apply_stiffness(&v[self.rows()], &mut out[self.rows()], |m, kv, o| {
+                if !self.held[m] {
+                    *o += kv * dt
                 }
             });
     }
@@ -813,7 +925,7 @@ mod tests {
         s.forces(&mut f0);
         let h = 1e-6;
         let xh: Vec<Vector<D>> = x.iter().zip(&u).map(|(p, q)| p + q * h).collect();
-        let mut held = s.clone();
+        let held = s.clone();
         let stress: Vec<Matrix<D>> = (0..n)
             .map(|k| {
                 let r = held.rotation[k];
@@ -821,12 +933,15 @@ mod tests {
                 r * lame.stress(&((rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity()))
             })
             .collect();
-        held.stress = stress;
+        // The force at x + h u from the reference forms (the stress divergence and the hourglass gradient, each
+        // on its own), so that the fused operator behind `forces` and `add_stiffness_product` is checked too.
+        let mut f1 = vec![Vector::<D>::zeros(); n];
+        held.divergence(&stress, &mut f1);
         let mut g = vec![Vector::<D>::zeros(); n];
         held.hourglass_gradient(&xh, &held.deformation_gradients(&xh), &mut g);
-        held.hourglass_force = g.iter().map(|g| -g).collect();
-        let mut f1 = vec![Vector::<D>::zeros(); n];
-        held.forces(&mut f1);
+        for (f, g) in f1.iter_mut().zip(&g) {
+            *f -= g;
+        }
         for k in 0..n {
             let fd = (f1[k] - f0[k]) / h;
             assert!(

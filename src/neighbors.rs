@@ -4,14 +4,16 @@
 //! deterministic). The grid needs no fixed domain: cell coordinates are taken relative to the bounding box of the
 //! points at each rebuild, so particles far outside the initial box are found like any other. A query walks, for
 //! every point of another (or the same) phase, the `3^(D−1)` rows of neighbouring cells; cells along the first axis
-//! are consecutive keys, so each row is one binary search and a linear scan.
+//! are consecutive keys, so each row is one binary search and a linear scan. Where the points' box has few cells
+//! per point (nearly always), a dense table of cell starts (a counting sort) replaces the keys: each row is then
+//! one contiguous slice of the sorted points, found without a search.
 //!
 //! [`NeighborList`] stores, for each query point, the neighbours within the support radius in one index array with
 //! offsets (CSR), and caches `W` and `∇W` per pair: positions stay fixed from the neighbour search to the end of a
 //! step (MODEL.md Sec. 3.5), so every solver iteration reuses them instead of re-evaluating the kernel.
 
 use crate::kernel::CubicSpline;
-use crate::math::{Real, Vector};
+use crate::math::{Real, Vector, MIN_PARALLEL_LEN};
 use rayon::prelude::*;
 
 /// Number of query points handled by one parallel task when building lists.
@@ -39,7 +41,13 @@ pub struct Grid<const D: usize> {
     starts: Vec<u32>,
     /// Point indices sorted by cell, then by index.
     order: Vec<u32>,
+    /// Where the grid's box has few cells for its points (the usual case): `dense[c]..dense[c + 1]` is the range of
+    /// `order` in the cell of linear index `c = c_0 + n_0 (c_1 + n_1 c_2)` (empty: use `keys` and `starts`).
+    dense: Vec<u32>,
 }
+
+/// A grid uses the dense cell table when its box has at most this many cells per point (plus a fixed allowance).
+const DENSE_CELLS_PER_POINT: usize = 8;
 
 impl<const D: usize> Default for Grid<D> {
     fn default() -> Self {
@@ -50,6 +58,7 @@ impl<const D: usize> Default for Grid<D> {
             keys: Vec::new(),
             starts: Vec::new(),
             order: Vec::new(),
+            dense: Vec::new(),
         }
     }
 }
@@ -100,6 +109,32 @@ impl<const D: usize> Grid<D> {
             max_cell,
             ..Default::default()
         };
+        let cells: usize = max_cell.iter().map(|&m| m as usize + 1).product();
+        if !points.is_empty() && cells <= DENSE_CELLS_PER_POINT * points.len() + 4096 {
+            // Counting sort by linear cell index: the same order as sorting by key (axis 0 fastest), in O(n).
+            let linear: Vec<u32> = points
+                .par_iter()
+                .with_min_len(MIN_PARALLEL_LEN)
+                .map(|p| grid.linear(&grid.clamped_cell(p)) as u32)
+                .collect();
+            let mut dense = vec![0u32; cells + 1];
+            for &c in &linear {
+                dense[c as usize + 1] += 1;
+            }
+            for c in 0..cells {
+                dense[c + 1] += dense[c];
+            }
+            let mut cursor = dense.clone();
+            let mut order = vec![0u32; points.len()];
+            for (i, &c) in linear.iter().enumerate() {
+                let at = &mut cursor[c as usize];
+                order[*at as usize] = i as u32;
+                *at += 1;
+            }
+            grid.order = order;
+            grid.dense = dense;
+            return grid;
+        }
         let mut pairs: Vec<(u64, u32)> = points
             .par_iter()
             .enumerate()
@@ -124,7 +159,21 @@ impl<const D: usize> Grid<D> {
 
     /// Number of non-empty cells.
     pub fn occupied_cells(&self) -> usize {
-        self.keys.len()
+        if self.dense.is_empty() {
+            self.keys.len()
+        } else {
+            self.dense.windows(2).filter(|w| w[1] > w[0]).count()
+        }
+    }
+
+    /// The linear index `c_0 + n_0 (c_1 + n_1 c_2)` of cell `c` (inside the grid) in the dense table.
+    #[inline]
+    fn linear(&self, c: &[i64; D]) -> usize {
+        let mut index = 0usize;
+        for d in (0..D).rev() {
+            index = index * (self.max_cell[d] as usize + 1) + c[d] as usize;
+        }
+        index
     }
 
     /// Cell coordinates of `p` relative to the grid origin (may be negative or beyond the grid for query points).
@@ -161,7 +210,7 @@ impl<const D: usize> Grid<D> {
     /// Calls `f(j)` for every point `j` of this grid in the cells around `p` (a superset of the neighbours).
     #[inline]
     pub fn for_each_candidate(&self, p: &Vector<D>, mut f: impl FnMut(u32)) {
-        if self.keys.is_empty() {
+        if self.order.is_empty() {
             return;
         }
         let c = self.cell(p);
@@ -185,13 +234,22 @@ impl<const D: usize> Grid<D> {
             first[0] = lo[0];
             let mut last = row;
             last[0] = hi[0];
-            let (k0, k1) = (self.key(&first), self.key(&last));
-            let mut c = self.keys.partition_point(|&k| k < k0);
-            while c < self.keys.len() && self.keys[c] <= k1 {
-                for &j in &self.order[self.starts[c] as usize..self.starts[c + 1] as usize] {
+            if !self.dense.is_empty() {
+                // The row's cells are consecutive in the table, so their points are one slice of `order`.
+                let (c0, c1) = (self.linear(&first), self.linear(&last));
+                let range = self.dense[c0] as usize..self.dense[c1 + 1] as usize;
+                for &j in &self.order[range] {
                     f(j);
                 }
-                c += 1;
+            } else {
+                let (k0, k1) = (self.key(&first), self.key(&last));
+                let mut c = self.keys.partition_point(|&k| k < k0);
+                while c < self.keys.len() && self.keys[c] <= k1 {
+                    for &j in &self.order[self.starts[c] as usize..self.starts[c + 1] as usize] {
+                        f(j);
+                    }
+                    c += 1;
+                }
             }
             // Advance the row counter over axes 1..D.
             let mut d = 1;
@@ -550,6 +608,9 @@ mod tests {
         far.push(Vector::<D>::repeat(5e3));
         far.push(Vector::<D>::repeat(5e3 + 0.05));
         check(&far, &far, r, true);
+        // The compact box takes the dense cell table, the far-flung one the sorted keys: both paths are checked.
+        assert!(!Grid::build(&pts, r).dense.is_empty());
+        assert!(Grid::build(&far, r).dense.is_empty());
         // Empty sets.
         check::<D>(&[], &pts, r, false);
         check::<D>(&pts[..10], &[], r, false);

@@ -133,6 +133,8 @@ pub struct StepTiming {
     pub density_ms: Real,
     /// Implicit velocity solve (viscosity and coupling).
     pub velocity_ms: Real,
+    /// The skeleton pressure solve of the elastic bodies (Eq. 5, 6, 8; 0 without them).
+    pub skeleton_ms: Real,
     /// Pressure solves: the density solve and, if enabled, the divergence-free solve.
     pub pressure_ms: Real,
     /// Integration and statistics.
@@ -948,6 +950,8 @@ impl<const D: usize> Simulation<D> {
         }
         self.pressure_guess = guess;
         let nf = self.fluid.len();
+        // Time of building each term, reported beside its products in the CG statistics.
+        let mut assembly: Vec<(&'static str, Real)> = Vec::new();
         if self.elastic.is_some() {
             let t = Instant::now();
             let mut buoyancy = std::mem::take(&mut self.solid_buoyancy);
@@ -968,6 +972,7 @@ impl<const D: usize> Simulation<D> {
             }
             self.solid_buoyancy = buoyancy;
             self.elastic_ms += ms_since(t);
+            assembly.push(("elasticity", ms_since(t)));
         }
         let bulk_density = if self.has_solids() {
             &self.bulk_density
@@ -999,6 +1004,7 @@ impl<const D: usize> Simulation<D> {
                     to_fluid: &self.solid_fluid,
                     origin: &self.solid_fluid_origin,
                 });
+        let t_drag = Instant::now();
         let drag = need_drag.then(|| {
             let d = drag::Drag::new(
                 self.kernel.support(),
@@ -1011,6 +1017,10 @@ impl<const D: usize> Simulation<D> {
                 None => d,
             }
         });
+        if need_drag {
+            assembly.push(("drag", ms_since(t_drag)));
+        }
+        let t_capillary = Instant::now();
         let capillary = need_capillary.then(|| {
             let c = capillary::Capillary::new(
                 &self.fluid_solid,
@@ -1024,9 +1034,13 @@ impl<const D: usize> Simulation<D> {
                 None => c,
             }
         });
+        if need_capillary {
+            assembly.push(("capillary", ms_since(t_capillary)));
+        }
         if self.has_solids() {
             self.porous_ms += ms_since(t);
         }
+        let t_visc = Instant::now();
         let visc = need_visc.then(|| {
             viscosity::Viscosity::new(
                 self.settings.viscosity,
@@ -1038,6 +1052,9 @@ impl<const D: usize> Simulation<D> {
                 &self.fluid.density,
             )
         });
+        if need_visc {
+            assembly.push(("viscosity", ms_since(t_visc)));
+        }
         let elastic_term = self.elastic.as_ref().map(|e| e.term(nf, dt));
         // Friction of the elastic skeletons (internal damping, walls): their velocities are unknowns also with
         // explicit coupling.
@@ -1049,6 +1066,7 @@ impl<const D: usize> Simulation<D> {
             to_fluid: &self.solid_fluid,
             origin: &self.solid_fluid_origin,
         });
+        let t_skeleton = Instant::now();
         let skeleton_viscosity = solid_unknowns
             .filter(|_| self.solid_skeleton_viscosity.iter().any(|&nu| nu > 0.0))
             .map(|u| {
@@ -1063,6 +1081,10 @@ impl<const D: usize> Simulation<D> {
                     u,
                 )
             });
+        if skeleton_viscosity.is_some() {
+            assembly.push(("skeleton_viscosity", ms_since(t_skeleton)));
+        }
+        let t_wall = Instant::now();
         let wall_friction = solid_unknowns
             .filter(|_| self.solid_boundary.pair_count() > 0)
             .map(|u| {
@@ -1078,6 +1100,9 @@ impl<const D: usize> Simulation<D> {
                     u,
                 )
             });
+        if wall_friction.is_some() {
+            assembly.push(("wall_friction", ms_since(t_wall)));
+        }
         if self.elastic.is_some() {
             self.elastic_ms += ms_since(t);
         }
@@ -1135,7 +1160,7 @@ impl<const D: usize> Simulation<D> {
                 }
                 None => (&self.fluid.mass[..], Vec::new()),
             };
-            let stats = implicit::solve(
+            let mut stats = implicit::solve(
                 mass,
                 &self.v_star,
                 dt,
@@ -1155,6 +1180,7 @@ impl<const D: usize> Simulation<D> {
             {
                 *dv = new - old;
             }
+            stats.timing.assembly = assembly;
             Some(stats)
         };
         // The drag the solids feel: the reaction to the fluid's drag at the velocities the step used.
@@ -1589,6 +1615,7 @@ impl<const D: usize> Simulation<D> {
         let divergence = self.solve_divergence(dt);
         let t2v = Instant::now();
         let velocity = self.solve_velocities(dt);
+        let t3s = Instant::now();
         let skeleton = self.elastic.as_mut().map(|e| {
             e.solve_skeleton_pressure(
                 &mut self.solid,
@@ -1679,7 +1706,8 @@ impl<const D: usize> Simulation<D> {
             timing: StepTiming {
                 neighbors_ms: ms(t0, t1),
                 density_ms: ms(t1, t2),
-                velocity_ms: ms(t2v, t3),
+                velocity_ms: ms(t2v, t3s),
+                skeleton_ms: ms(t3s, t3),
                 pressure_ms: ms(t2, t2v) + ms(t3, t4),
                 integrate_ms: ms(t4, t5),
                 porous_ms: self.porous_ms,

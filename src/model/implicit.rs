@@ -13,6 +13,7 @@
 use crate::math::{sum_deterministic, Matrix, Real, Vector, MIN_PARALLEL_LEN};
 use rayon::prelude::*;
 use std::ops::Range;
+use std::time::Instant;
 
 /// One force of the implicit system. Unknowns are indexed `0..n` over all dynamic particles.
 pub trait VelocityTerm<const D: usize>: Sync {
@@ -37,6 +38,53 @@ pub struct CgStats {
     pub converged: bool,
     /// Relative residual after each iteration (index 0 is the warm start).
     pub history: Vec<Real>,
+    /// Number of unknowns (velocities) of the system.
+    pub unknowns: usize,
+    /// Wall-clock milliseconds of the solve's parts.
+    pub timing: CgTiming,
+}
+
+/// Where the time of one velocity solve went, wall-clock milliseconds.
+#[derive(Clone, Debug, Default)]
+pub struct CgTiming {
+    /// Per term, `(name, ms)` of building it before the solve (pair coefficients, the elastic rows' rotations
+    /// and stresses); filled in by the caller, which builds the terms.
+    pub assembly: Vec<(&'static str, Real)>,
+    /// Right-hand side, block-Jacobi preconditioner and the warm start's residual (one product).
+    pub setup_ms: Real,
+    /// The CG iterations, their products included.
+    pub iterations_ms: Real,
+    /// Per term, in the order given: `(name, ms)` of its products `F v`, the warm start's and every iteration's.
+    pub products: Vec<(&'static str, Real)>,
+}
+
+impl CgTiming {
+    /// The time term `name` spent in products, 0 if it was not part of the solve.
+    pub fn product_ms(&self, name: &str) -> Real {
+        named(&self.products, name)
+    }
+
+    /// The time spent building term `name`, 0 if it was not part of the solve.
+    pub fn assembly_ms(&self, name: &str) -> Real {
+        named(&self.assembly, name)
+    }
+
+    /// The time spent building all terms.
+    pub fn total_assembly_ms(&self) -> Real {
+        self.assembly.iter().map(|(_, ms)| ms).sum()
+    }
+}
+
+fn named(entries: &[(&'static str, Real)], name: &str) -> Real {
+    entries
+        .iter()
+        .filter(|(n, _)| *n == name)
+        .map(|(_, ms)| ms)
+        .sum()
+}
+
+fn ms_since(t: Instant) -> Real {
+    t.elapsed().as_secs_f64() * 1e3
 }
 
 fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> Real {
@@ -54,19 +102,22 @@ pub struct CgWorkspace<const D: usize> {
     inv_diag: Vec<Matrix<D>>,
 }
 
-/// Applies `A x = M x − Δt Σ F x` into `out`.
+/// Applies `A x = M x − Δt Σ F x` into `out`, adding each term's time to `products` (one entry per term).
 fn apply<const D: usize>(
     mass: &[Real],
     dt: Real,
     terms: &[&dyn VelocityTerm<D>],
     x: &[Vector<D>],
     out: &mut [Vector<D>],
+    products: &mut [(&'static str, Real)],
 ) {
     out.par_iter_mut()
         .with_min_len(MIN_PARALLEL_LEN)
         .for_each(|o| *o = Vector::<D>::zeros());
-    for t in terms {
+    for (t, (_, ms)) in terms.iter().zip(products.iter_mut()) {
+        let start = Instant::now();
         t.add_product(x, out);
+        *ms += ms_since(start);
     }
     out.par_iter_mut()
         .with_min_len(MIN_PARALLEL_LEN)
@@ -112,8 +163,14 @@ pub fn solve<const D: usize>(
     work: &mut CgWorkspace<D>,
     v: &mut [Vector<D>],
 ) -> CgStats {
+    let start = Instant::now();
     let n = v.len();
     let zero = Vector::<D>::zeros();
+    let mut stats = CgStats {
+        unknowns: n,
+        ..CgStats::default()
+    };
+    stats.timing.products = terms.iter().map(|t| (t.name(), 0.0)).collect();
     for buf in [
         &mut work.rhs,
         &mut work.r,
@@ -160,16 +217,16 @@ pub fn solve<const D: usize>(
             (p.clone(), dot(bp, bp).sqrt())
         })
         .collect();
-    let mut stats = CgStats::default();
     if b_norm == 0.0 || !b_norm.is_finite() {
         v.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .for_each(|x| *x = zero);
         stats.converged = b_norm == 0.0;
         stats.residual = if b_norm == 0.0 { 0.0 } else { Real::NAN };
+        stats.timing.setup_ms = ms_since(start);
         return stats;
     }
-    apply(mass, dt, terms, v, &mut work.ap);
+    apply(mass, dt, terms, v, &mut work.ap, &mut stats.timing.products);
     let CgWorkspace {
         rhs,
         r,
@@ -184,11 +241,13 @@ pub fn solve<const D: usize>(
         .for_each(|(i, ri)| *ri = rhs[i] - ap[i]);
     let mut residual = phase_residual(r, &phases, b_norm);
     stats.history.push(residual);
+    stats.timing.setup_ms = ms_since(start);
     if residual <= tolerance {
         stats.residual = residual;
         stats.converged = true;
         return stats;
     }
+    let start = Instant::now();
     z.par_iter_mut()
         .with_min_len(MIN_PARALLEL_LEN)
         .enumerate()
@@ -196,7 +255,7 @@ pub fn solve<const D: usize>(
     p.copy_from_slice(z);
     let mut rz = dot(r, z);
     while stats.iterations < max_iterations {
-        apply(mass, dt, terms, p, ap);
+        apply(mass, dt, terms, p, ap, &mut stats.timing.products);
         let pap = dot(p, ap);
         if pap <= 0.0 || !pap.is_finite() {
             break;
@@ -230,6 +289,7 @@ pub fn solve<const D: usize>(
             .for_each(|(i, pi)| *pi = z[i] + *pi * beta);
     }
     stats.residual = residual;
+    stats.timing.iterations_ms = ms_since(start);
     stats
 }
 

@@ -83,7 +83,7 @@ impl<'a, const D: usize> SkeletonViscosity<'a, D> {
 
 impl<const D: usize> VelocityTerm<D> for SkeletonViscosity<'_, D> {
     fn name(&self) -> &'static str {
-        "skeleton viscosity"
+        "skeleton_viscosity"
     }
 
     /// `Σ_l c_kl ((v_k − v_l)·x_kl) x_kl` in the row of each solid unknown `k`; pinned neighbours have `v_l = 0`.
@@ -175,7 +175,7 @@ impl<'a, const D: usize> WallFriction<'a, D> {
 
 impl<const D: usize> VelocityTerm<D> for WallFriction<'_, D> {
     fn name(&self) -> &'static str {
-        "wall friction"
+        "wall_friction"
     }
 
     fn add_product(&self, v: &[Vector<D>], out: &mut [Vector<D>]) {

@@ -6,7 +6,9 @@
 //!   loses at most the step in flight. Columns, in this order: [`STEP_COLUMNS`]. The `cg_*` columns are
 //!   `0`, `0.0`, `true` when the scene has no implicit velocity solve, the `divergence_*` columns `0`, `0.0`
 //!   when it has no divergence-free solve; `pressure_ms` holds both pressure solves; `wall_ms` is the whole
-//!   step's wall time.
+//!   step's wall time. `velocity_assembly_ms`, `velocity_setup_ms` and `cg_ms` split `velocity_ms`: building the
+//!   terms (the elastic rows' rotations and stresses included), the right-hand side and preconditioner, and the
+//!   CG iterations (0 without a velocity solve); `skeleton_ms` is the elastic bodies' skeleton pressure solve.
 //! - `steps.parquet`: the same rows, rewritten at every `finish` and at `close`.
 //! - `residuals.parquet`: `case,step,solver,iteration,residual`, one row per entry of each solver's convergence
 //!   history; `solver` is `pressure`, `divergence` or `cg`, `iteration` is the number of iterations done when the residual was
@@ -34,7 +36,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 /// The columns of `steps.csv` and `steps.parquet`, in order.
-pub const STEP_COLUMNS: [&str; 30] = [
+pub const STEP_COLUMNS: [&str; 34] = [
     "case",
     "step",
     "time",
@@ -65,6 +67,10 @@ pub const STEP_COLUMNS: [&str; 30] = [
     "porous_ms",
     "elastic_ms",
     "wall_ms",
+    "velocity_assembly_ms",
+    "velocity_setup_ms",
+    "cg_ms",
+    "skeleton_ms",
 ];
 
 /// The columns of `residuals.parquet`.
@@ -185,6 +191,10 @@ struct StepRows {
     porous_ms: Vec<Real>,
     elastic_ms: Vec<Real>,
     wall_ms: Vec<Real>,
+    velocity_assembly_ms: Vec<Real>,
+    velocity_setup_ms: Vec<Real>,
+    cg_ms: Vec<Real>,
+    skeleton_ms: Vec<Real>,
 }
 
 impl StepRows {
@@ -236,6 +246,12 @@ impl StepRows {
         self.porous_ms.push(t.porous_ms);
         self.elastic_ms.push(t.elastic_ms);
         self.wall_ms.push(t.total_ms);
+        let cg = s.velocity.as_ref().map(|v| &v.timing);
+        self.velocity_assembly_ms
+            .push(cg.map_or(0.0, |c| c.total_assembly_ms()));
+        self.velocity_setup_ms.push(cg.map_or(0.0, |c| c.setup_ms));
+        self.cg_ms.push(cg.map_or(0.0, |c| c.iterations_ms));
+        self.skeleton_ms.push(t.skeleton_ms);
     }
 
     /// Rows `from..` as a data frame with the columns of [`STEP_COLUMNS`].
@@ -272,6 +288,10 @@ impl StepRows {
             Column::new(c[27].into(), &self.porous_ms[from..]),
             Column::new(c[28].into(), &self.elastic_ms[from..]),
             Column::new(c[29].into(), &self.wall_ms[from..]),
+            Column::new(c[30].into(), &self.velocity_assembly_ms[from..]),
+            Column::new(c[31].into(), &self.velocity_setup_ms[from..]),
+            Column::new(c[32].into(), &self.cg_ms[from..]),
+            Column::new(c[33].into(), &self.skeleton_ms[from..]),
         ])
     }
 }

@@ -2,16 +2,7 @@
 //! public SPlisHSPlasH fork, `data/Scenes/Porous_{Climb,Float,Seep}.json`), run in porous-sph and checked against
 //! the model's predictions.
 //!
-//! The authors' geometry and parameters are mapped one to one (their y-up is our z-up): particle volume `(2r)³`;
-//! their blocks (`denseMode 0`) put particle centres at `min + 2r (k + 1)`, `k < round((max − min)/2r) − 1`, and each
-//! block here is the box `[first − r, last + r]` of those centres, so that porous-sph samples the same particles;
-//! fixed Δt 1 ms; pressure tolerance 5e-4 (their `maxError` 0.05 %), 2 to 100 Jacobi iterations at ω 0.5; CG
-//! tolerance 1e-4, at most 100 iterations; their kinematic fluid viscosity 0.02 m²/s is μ = 20 Pa·s; their `drag`
-//! is μ_por, `adhesion`/`adhesionFalloff` α₀/β_cap; their solid `density0` is the bulk density, so
-//! `solid_density = density0/(1 − φ)`; E 250 kPa, ν 0.33, incompressible pores; their solid "Standard viscosity"
-//! (Float and Seep: 0.01 m²/s inside the body, 0.1 m²/s against the walls) is `skeleton_viscosity` and
-//! `wall_friction` (`model::solid_friction`). Their container (volume maps, no wall particles) is a tank of the same
-//! inner size, open at the top.
+//! The scenes and how the authors' parameters map to porous-sph's are in `porous_sph::scene::paper`.
 //!
 //! - **Seep**: a 0.96 m block of water falls onto a dry elastic porous block (φ 0.6, μ_por 5 Pa·s) that fills the
 //!   container's footprint. `seep.csv`: `time,absorbed_fraction,saturation_mean,green_ampt` with the absorbed
@@ -40,19 +31,13 @@ use porous_sph::model::capillary::kernel_second_moment;
 use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::model::elasticity::polar_rotation;
 use porous_sph::run::Observer;
-use porous_sph::scene::{
-    BodyKind, Boundary, BoxShape, FluidBlock, FluidMaterial, PorousBody, PressureSolverSettings,
-    Scene, Shape, TankShape, TimeStep, VelocitySolverSettings,
-};
+use porous_sph::scene::paper::{self, D, G, RHO_F};
+use porous_sph::scene::{Scene, Shape};
 use porous_sph::solver::{Simulation, StepStats};
 use porous_sph::study::{require_parts, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "paper_study";
-const D: usize = 3;
-const RHO_F: Real = 1000.0;
-const G: Real = 9.81;
-const POROSITY: Real = 0.6;
 const PARTS: [&str; 3] = ["seep", "float", "climb"];
 
 #[derive(Serialize, Deserialize, Debug, Clone)]
@@ -160,174 +145,6 @@ impl StudyConfig for Config {
             return Err("config field `seep_times` must hold positive times".into());
         }
         Ok(())
-    }
-}
-
-/// A block in the authors' coordinates (y up), before their `denseMode 0` sampling.
-#[derive(Clone, Copy)]
-struct AuthorsBox {
-    min: [Real; 3],
-    max: [Real; 3],
-}
-
-impl AuthorsBox {
-    /// The box whose porous-sph sampling at radius `r` gives the authors' particles, in our axes (z up): per axis
-    /// `n = round((max − min)/2r) − 1` centres from `min + 2r`, so `[min + r, min + 2r n + r]`.
-    fn ours(&self, r: Real) -> BoxShape {
-        let s = 2.0 * r;
-        let axis = |d: usize| {
-            let n = ((self.max[d] - self.min[d]) / s).round() - 1.0;
-            (self.min[d] + s - r, self.min[d] + s * n + r)
-        };
-        // Their (x, y, z) with y up is our (x, z, y).
-        let (x, y, z) = (axis(0), axis(2), axis(1));
-        BoxShape {
-            min: vec![x.0, y.0, z.0],
-            max: vec![x.1, y.1, z.1],
-        }
-    }
-}
-
-/// The parts of one of the authors' scenes that differ between them.
-struct PaperScene {
-    fluid: Vec<AuthorsBox>,
-    body: AuthorsBox,
-    /// Inner size of the container in our axes: x and y half-widths, and our tank's height.
-    half_width: [Real; 2],
-    height: Real,
-    /// Their solid `density0` (bulk).
-    bulk_density: Real,
-    drag: Real,
-    adhesion: Real,
-    falloff: Real,
-    /// Their solid "Standard viscosity" (inside, against walls), m²/s.
-    friction: Option<(Real, Real)>,
-}
-
-fn seep_scene() -> PaperScene {
-    PaperScene {
-        fluid: vec![AuthorsBox {
-            min: [-0.49, 1.06, -0.49],
-            max: [0.49, 2.06, 0.49],
-        }],
-        body: AuthorsBox {
-            min: [-0.49, 0.025, -0.49],
-            max: [0.49, 1.025, 0.49],
-        },
-        half_width: [0.5, 0.5],
-        height: 2.5,
-        bulk_density: 2000.0,
-        drag: 5.0,
-        adhesion: 0.0,
-        falloff: 0.0,
-        friction: Some((0.01, 0.1)),
-    }
-}
-
-fn float_scene() -> PaperScene {
-    PaperScene {
-        fluid: vec![AuthorsBox {
-            min: [-0.48, 0.06, -0.48],
-            max: [0.48, 1.06, 0.48],
-        }],
-        body: AuthorsBox {
-            min: [-0.3, 1.05, -0.3],
-            max: [0.3, 1.55, 0.3],
-        },
-        half_width: [0.5, 0.5],
-        height: 2.0,
-        bulk_density: 300.0,
-        drag: 0.0,
-        adhesion: 0.0,
-        falloff: 0.0,
-        friction: Some((0.01, 0.1)),
-    }
-}
-
-fn climb_scene() -> PaperScene {
-    PaperScene {
-        fluid: vec![
-            AuthorsBox {
-                min: [-1.48, 0.01, -0.48],
-                max: [-0.6, 0.45, 0.48],
-            },
-            AuthorsBox {
-                min: [0.6, 0.01, -0.48],
-                max: [1.48, 0.45, 0.48],
-            },
-        ],
-        body: AuthorsBox {
-            min: [-0.47, 0.01, -0.47],
-            max: [0.47, 1.0, 0.47],
-        },
-        half_width: [1.5, 0.5],
-        height: 1.5,
-        bulk_density: 1000.0,
-        drag: 1.0,
-        adhesion: 500.0,
-        falloff: 0.5,
-        friction: None,
-    }
-}
-
-impl PaperScene {
-    fn scene(&self, r: Real, end: Real, friction: bool) -> Scene {
-        let (skeleton_viscosity, wall_friction) =
-            self.friction.filter(|_| friction).unwrap_or((0.0, 0.0));
-        let [wx, wy] = self.half_width;
-        Scene {
-            gravity: Some(vec![0.0, 0.0, -G]),
-            time_step: TimeStep::Fixed(1e-3),
-            fluid: FluidMaterial {
-                rest_density: RHO_F,
-                viscosity: 20.0,
-            },
-            pressure_solver: PressureSolverSettings {
-                tolerance: 5e-4,
-                min_iterations: 2,
-                max_iterations: 100,
-                omega: 0.5,
-                ..Default::default()
-            },
-            velocity_solver: VelocitySolverSettings {
-                tolerance: 1e-4,
-                max_iterations: 100,
-            },
-            fluid_blocks: self
-                .fluid
-                .iter()
-                .map(|b| {
-                    let s = b.ours(r);
-                    FluidBlock {
-                        min: s.min,
-                        max: s.max,
-                        ..Default::default()
-                    }
-                })
-                .collect(),
-            boundaries: vec![Boundary::Tank(TankShape {
-                min: vec![-wx, -wy, 0.0],
-                max: vec![wx, wy, self.height],
-                open_top: true,
-            })],
-            porous_bodies: vec![PorousBody {
-                kind: BodyKind::Elastic,
-                drag: self.drag,
-                adhesion: self.adhesion,
-                adhesion_falloff: self.falloff,
-                youngs_modulus: Some(2.5e5),
-                poisson_ratio: Some(0.33),
-                compressible_pores: Some(false),
-                skeleton_viscosity,
-                wall_friction,
-                ..PorousBody::new(
-                    Shape::Box(self.body.ours(r)),
-                    POROSITY,
-                    self.bulk_density / (1.0 - POROSITY),
-                )
-            }],
-            ..Scene::new(D, r, end)
-        }
     }
 }
 
@@ -486,7 +303,7 @@ fn seep_prediction(scene: &Scene) -> GreenAmpt {
 /// Runs Seep at radius `r`; returns the largest deviation from Green–Ampt over the checked times.
 fn seep(study: &mut Study, c: &Config, r: Real) -> Option<Real> {
     let case = format!("seep_r{r}");
-    let scene = seep_scene().scene(r, c.seep_end, c.solid_friction);
+    let scene = paper::seep().scene(r, c.seep_end, c.solid_friction);
     write_scene(study, &case, &scene);
     let ga = seep_prediction(&scene);
     println!(
@@ -583,7 +400,7 @@ fn outside_level(sim: &Simulation<D>, half_width: [Real; 2]) -> Real {
 fn float(study: &mut Study, c: &Config) {
     let r = c.float_radius;
     let case = format!("float_r{r}");
-    let paper = float_scene();
+    let paper = paper::float();
     let scene = paper.scene(r, c.float_end, c.solid_friction);
     write_scene(study, &case, &scene);
     let half_width = paper.half_width;
@@ -679,7 +496,7 @@ fn float(study: &mut Study, c: &Config) {
 fn climb(study: &mut Study, c: &Config) {
     let r = c.climb_radius;
     let case = format!("climb_r{r}");
-    let paper = climb_scene();
+    let paper = paper::climb();
     let scene = paper.scene(r, c.climb_end, c.solid_friction);
     write_scene(study, &case, &scene);
     let half_width = paper.half_width;

@@ -32,12 +32,14 @@
 
 use polars::prelude::Column;
 use porous_sph::math::Real;
+use porous_sph::scene::paper;
 use porous_sph::scene::Scene;
 use porous_sph::solver::{Simulation, StepStats};
-use porous_sph::study::{require_positive, Study, StudyConfig};
+use porous_sph::study::{require_parts, require_positive, Study, StudyConfig};
 use serde::{Deserialize, Serialize};
 
 const STUDY: &str = "perf_study";
+const PAPER_SCENES: [&str; 3] = ["climb", "float", "seep"];
 
 #[derive(Serialize, Deserialize, Debug, Clone)]
 #[serde(deny_unknown_fields, default)]
@@ -59,6 +61,16 @@ struct Config {
     tiling_radius: Real,
     /// Thread counts of the base scenes.
     threads: Vec<usize>,
+    /// The paper's scenes (`scene::paper`) to time, of `climb`, `float`, `seep`.
+    paper_scenes: Vec<String>,
+    /// Particle radius of Climb and Seep, m (the fork's own: 0.01; Float runs at its own 0.025).
+    paper_radius: Real,
+    /// Steps run before timing the paper's scenes (Seep's water meets the block after 124 steps).
+    paper_warmup: usize,
+    /// Steps timed on the paper's scenes.
+    paper_steps: usize,
+    /// Radii of Climb's refinement series (largest thread count), m.
+    paper_scaling_radii: Vec<Real>,
 }
 
 impl Default for Config {
@@ -72,6 +84,11 @@ impl Default for Config {
             tiles: vec![1, 2, 3, 4],
             tiling_radius: 0.006,
             threads: vec![1, 2],
+            paper_scenes: PAPER_SCENES.iter().map(|s| s.to_string()).collect(),
+            paper_radius: 0.01,
+            paper_warmup: 150,
+            paper_steps: 50,
+            paper_scaling_radii: vec![0.02, 0.014, 0.01],
         }
     }
 }
@@ -87,10 +104,32 @@ impl StudyConfig for Config {
             tiles: vec![1, 2],
             tiling_radius: 0.01,
             threads: vec![1, 2],
+            paper_radius: 0.02,
+            paper_warmup: 130,
+            paper_steps: 30,
+            paper_scaling_radii: vec![0.03, 0.02],
+            ..Self::default()
         }
     }
 
     fn validate(&self) -> Result<(), String> {
+        require_parts(&self.paper_scenes, &PAPER_SCENES)?;
+        if !(0.008..=0.05).contains(&self.paper_radius) {
+            return Err(format!(
+                "config field `paper_radius` must be in [0.008, 0.05] m (got {})",
+                self.paper_radius
+            ));
+        }
+        if self
+            .paper_scaling_radii
+            .iter()
+            .any(|r| !(0.008..=0.05).contains(r))
+        {
+            return Err("config field `paper_scaling_radii` needs radii in [0.008, 0.05] m".into());
+        }
+        if self.paper_steps == 0 {
+            return Err("config field `paper_steps` must be at least 1".into());
+        }
         require_positive(&[
             ("particle_radius", self.particle_radius),
             ("sponge_radius", self.sponge_radius),
@@ -247,12 +286,61 @@ struct Timing {
     porous_ms: Real,
     elastic_ms: Real,
     skeleton_iterations: usize,
+    /// CPU time of the process (all threads) per step.
+    cpu_ms_per_step: Real,
+    /// The parts of the step, ms per step: neighbour search, building the velocity terms, the solve's set-up
+    /// (right-hand side, preconditioner), its CG iterations (of which the elastic rows' products), the pressure
+    /// solves, the skeleton pressure solve, and the rest (densities, integration, contact, statistics).
+    neighbors_ms: Real,
+    assembly_ms: Real,
+    setup_ms: Real,
+    cg_ms: Real,
+    cg_elastic_ms: Real,
+    pressure_ms: Real,
+    skeleton_ms: Real,
+    /// Unknowns of the velocity system times CG iterations, per step.
+    unknown_iterations: Real,
 }
 
 impl Timing {
     fn ns_per_particle_step(&self) -> Real {
         self.ms_per_step * 1e6 / (self.fluid + self.solid).max(1) as Real
     }
+
+    fn cpu_ns_per_particle_step(&self) -> Real {
+        self.cpu_ms_per_step * 1e6 / (self.fluid + self.solid).max(1) as Real
+    }
+
+    /// Wall time of one CG iteration per unknown, ns (0 without iterations).
+    fn cg_ns_per_unknown(&self) -> Real {
+        if self.unknown_iterations > 0.0 {
+            self.cg_ms * 1e6 / self.unknown_iterations
+        } else {
+            0.0
+        }
+    }
+
+    fn other_ms(&self) -> Real {
+        self.ms_per_step
+            - self.neighbors_ms
+            - self.assembly_ms
+            - self.setup_ms
+            - self.cg_ms
+            - self.pressure_ms
+            - self.skeleton_ms
+    }
+}
+
+/// CPU time (user + system, all threads) of this process so far, ms, from `/proc/self/stat` (in clock ticks of
+/// 10 ms, Linux's `USER_HZ` of 100); `None` where that file is not readable.
+fn process_cpu_ms() -> Option<Real> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15 of the whole line.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let mut fields = rest.split_whitespace().skip(11);
+    let utime: Real = fields.next()?.parse().ok()?;
+    let stime: Real = fields.next()?.parse().ok()?;
+    Some((utime + stime) * 10.0)
 }
 
 /// Runs `scene` on `threads` threads: `warmup` steps, then `steps` timed ones. `Err` with the reason if it goes
@@ -261,7 +349,7 @@ fn measure<const D: usize>(
     name: &str,
     scene: &Scene,
     threads: usize,
-    c: &Config,
+    (warmup, steps): (usize, usize),
 ) -> Result<Timing, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -269,7 +357,7 @@ fn measure<const D: usize>(
         .map_err(|e| format!("thread pool: {e}"))?;
     pool.install(|| {
         let mut sim = Simulation::<D>::from_scene(scene).map_err(|e| e.to_string())?;
-        for _ in 0..c.warmup {
+        for _ in 0..warmup {
             sim.step().map_err(|e| e.to_string())?;
         }
         let mut t = Timing {
@@ -279,9 +367,20 @@ fn measure<const D: usize>(
             ..Timing::default()
         };
         let (mut fluid, mut solid) = (0, 0);
-        for _ in 0..c.steps {
+        let cpu_start = process_cpu_ms();
+        for _ in 0..steps {
             let s: StepStats = sim.step().map_err(|e| e.to_string())?;
             t.ms_per_step += s.timing.total_ms;
+            t.neighbors_ms += s.timing.neighbors_ms;
+            t.pressure_ms += s.timing.pressure_ms;
+            t.skeleton_ms += s.timing.skeleton_ms;
+            if let Some(cg) = &s.velocity {
+                t.assembly_ms += cg.timing.total_assembly_ms();
+                t.setup_ms += cg.timing.setup_ms;
+                t.cg_ms += cg.timing.iterations_ms;
+                t.cg_elastic_ms += cg.timing.product_ms("elasticity");
+                t.unknown_iterations += (cg.unknowns * cg.iterations) as Real;
+            }
             t.pressure_iterations += s.pressure.iterations as Real;
             if let Some(cg) = &s.velocity {
                 t.cg_iterations += cg.iterations as Real;
@@ -293,12 +392,28 @@ fn measure<const D: usize>(
             fluid += s.fluid_particles;
             solid += sim.solid().len();
         }
-        let n = c.steps as Real;
-        t.ms_per_step /= n;
-        t.pressure_iterations /= n;
-        t.cg_iterations /= n;
-        t.fluid = fluid / c.steps;
-        t.solid = solid / c.steps;
+        let n = steps as Real;
+        t.cpu_ms_per_step = match (cpu_start, process_cpu_ms()) {
+            (Some(a), Some(b)) => (b - a) / n,
+            _ => Real::NAN,
+        };
+        for x in [
+            &mut t.ms_per_step,
+            &mut t.pressure_iterations,
+            &mut t.cg_iterations,
+            &mut t.neighbors_ms,
+            &mut t.assembly_ms,
+            &mut t.setup_ms,
+            &mut t.cg_ms,
+            &mut t.cg_elastic_ms,
+            &mut t.pressure_ms,
+            &mut t.skeleton_ms,
+            &mut t.unknown_iterations,
+        ] {
+            *x /= n;
+        }
+        t.fluid = fluid / steps;
+        t.solid = solid / steps;
         Ok(t)
     })
 }
@@ -309,7 +424,7 @@ fn print_growth(series: &str, runs: &[Timing], threads: usize) {
     if let (Some(a), Some(b)) = (runs.first(), runs.last()) {
         let (na, nb) = ((a.fluid + a.solid) as Real, (b.fluid + b.solid) as Real);
         println!(
-            "{STUDY}: {series}, seepage_3d from {na} to {nb} particles: cost per step grows as N^{:.2} ({:.0} -> \
+            "{STUDY}: {series} from {na} to {nb} particles: cost per step grows as N^{:.2} ({:.0} -> \
              {:.0} ns per particle-step, {:.2} -> {:.2} pressure iterations, {threads} threads)",
             (b.ms_per_step / a.ms_per_step).ln() / (nb / na).ln(),
             a.ns_per_particle_step(),
@@ -329,17 +444,44 @@ fn run<const D: usize>(
     threads: usize,
     c: &Config,
 ) -> Option<Timing> {
-    match measure::<D>(name, scene, threads, c) {
+    run_window::<D>(study, rows, name, scene, threads, (c.warmup, c.steps))
+}
+
+/// [`run`] with its own numbers of warm-up and timed steps.
+fn run_window<const D: usize>(
+    study: &mut Study,
+    rows: &mut Vec<Timing>,
+    name: &str,
+    scene: &Scene,
+    threads: usize,
+    window: (usize, usize),
+) -> Option<Timing> {
+    match measure::<D>(name, scene, threads, window) {
         Ok(t) => {
             println!(
-                "{STUDY}: {name:<28} {threads} thread(s): {:>6} fluid + {:>6} solid, {:8.2} ms/step, {:7.0} ns per \
-                 particle-step, {:.2} pressure and {:.2} CG iterations",
+                "{STUDY}: {name:<28} {threads} thread(s): {:>6} fluid + {:>6} solid, {:8.2} ms/step ({:8.2} ms CPU), \
+                 {:7.0} ns per particle-step, {:.2} pressure and {:.2} CG iterations",
                 t.fluid,
                 t.solid,
                 t.ms_per_step,
+                t.cpu_ms_per_step,
                 t.ns_per_particle_step(),
                 t.pressure_iterations,
                 t.cg_iterations
+            );
+            println!(
+                "{STUDY}: {:<28} split, ms per step: neighbours {:.2}, assembly {:.2}, set-up {:.2}, CG {:.2} \
+                 (elastic rows {:.2}; {:.0} ns per unknown and iteration), pressure {:.2}, skeleton {:.2}, rest {:.2}",
+                "",
+                t.neighbors_ms,
+                t.assembly_ms,
+                t.setup_ms,
+                t.cg_ms,
+                t.cg_elastic_ms,
+                t.cg_ns_per_unknown(),
+                t.pressure_ms,
+                t.skeleton_ms,
+                t.other_ms()
             );
             rows.push(t.clone());
             Some(t)
@@ -391,6 +533,28 @@ fn main() {
             threads,
             &c,
         );
+    }
+
+    // The paper's scenes (elastic bodies, 20 Pa·s fluid, adhesion in Climb), and Climb with its block replaced by
+    // water: the porous step against the fluid-only step at about the same particle count.
+    let paper_window = (c.paper_warmup, c.paper_steps);
+    let paper_scene = |name: &str| match name {
+        "climb" => (paper::climb(), c.paper_radius),
+        "float" => (paper::float(), 0.025),
+        _ => (paper::seep(), c.paper_radius),
+    };
+    for &threads in &c.threads {
+        for name in &c.paper_scenes {
+            let (p, radius) = paper_scene(name);
+            let scene = p.scene(radius, 10.0, true);
+            let case = format!("paper_{name}");
+            run_window::<3>(&mut study, &mut rows, &case, &scene, threads, paper_window);
+            if name == "climb" {
+                let twin = p.water_only(radius, 10.0);
+                let case = "paper_climb-water_only";
+                run_window::<3>(&mut study, &mut rows, case, &twin, threads, paper_window);
+            }
+        }
     }
 
     // Skipping: the same scenes without one optional term each.
@@ -449,7 +613,23 @@ fn main() {
             tiling.push(t);
         }
     }
-    for (series, runs) in [("refinement", &scaling), ("tiling", &tiling)] {
+    let mut paper_scaling = Vec::new();
+    if c.paper_scenes.iter().any(|p| p == "climb") {
+        for &radius in &c.paper_scaling_radii {
+            let name = format!("paper_climb-r{radius}");
+            let scene = paper::climb().scene(radius, 10.0, true);
+            if let Some(t) =
+                run_window::<3>(&mut study, &mut rows, &name, &scene, two, paper_window)
+            {
+                paper_scaling.push(t);
+            }
+        }
+    }
+    for (series, runs) in [
+        ("refinement, seepage_3d", &scaling),
+        ("tiling, seepage_3d", &tiling),
+        ("refinement, paper_climb", &paper_scaling),
+    ] {
         print_growth(series, runs, two);
     }
 
@@ -458,10 +638,18 @@ fn main() {
             rows.iter()
                 .find(|t| t.scene == name && t.threads == threads)
         };
-        if let (Some(p), Some(w)) = (find("seepage_3d"), find("seepage_3d-water_only")) {
+        for (porous, water) in [
+            ("seepage_3d", "seepage_3d-water_only"),
+            ("paper_climb", "paper_climb-water_only"),
+        ] {
+            let (Some(p), Some(w)) = (find(porous), find(water)) else {
+                continue;
+            };
             println!(
-                "{STUDY}: porous step against the fluid-only step, {threads} thread(s): {:.2} vs {:.2} ms per step \
+                "{STUDY}: porous step against the fluid-only step, {} against {}, {threads} thread(s): {:.2} vs {:.2} ms per step \
                  ({} vs {} particles), {:.0} vs {:.0} ns per particle-step (x{:.2})",
+                porous,
+                water,
                 p.ms_per_step,
                 w.ms_per_step,
                 p.fluid + p.solid,
@@ -470,6 +658,29 @@ fn main() {
                 w.ns_per_particle_step(),
                 p.ns_per_particle_step() / w.ns_per_particle_step()
             );
+        }
+    }
+    let one = *c.threads.iter().min().expect("validated: not empty");
+    if one < two {
+        for t1 in rows
+            .iter()
+            .filter(|t| t.threads == one && t.scene.starts_with("paper_"))
+        {
+            if let Some(t2) = rows
+                .iter()
+                .find(|t| t.threads == two && t.scene == t1.scene)
+            {
+                println!(
+                    "{STUDY}: {} on {two} threads against {one}: wall {:.2} -> {:.2} ms per step (speed-up x{:.2}), \
+                     CPU {:.2} -> {:.2} ms per step",
+                    t1.scene,
+                    t1.ms_per_step,
+                    t2.ms_per_step,
+                    t1.ms_per_step / t2.ms_per_step,
+                    t1.cpu_ms_per_step,
+                    t2.cpu_ms_per_step
+                );
+            }
         }
     }
     let base = |name: &str| rows.iter().find(|t| t.scene == name && t.threads == two);
@@ -563,6 +774,20 @@ fn main() {
                 col(&|t| t.pressure_iterations),
             ),
             Column::new("cg_iterations".into(), col(&|t| t.cg_iterations)),
+            Column::new("cpu_ms_per_step".into(), col(&|t| t.cpu_ms_per_step)),
+            Column::new(
+                "cpu_ns_per_particle_step".into(),
+                col(&|t| t.cpu_ns_per_particle_step()),
+            ),
+            Column::new("neighbors_ms".into(), col(&|t| t.neighbors_ms)),
+            Column::new("assembly_ms".into(), col(&|t| t.assembly_ms)),
+            Column::new("setup_ms".into(), col(&|t| t.setup_ms)),
+            Column::new("cg_ms".into(), col(&|t| t.cg_ms)),
+            Column::new("cg_elastic_ms".into(), col(&|t| t.cg_elastic_ms)),
+            Column::new("cg_ns_per_unknown".into(), col(&|t| t.cg_ns_per_unknown())),
+            Column::new("pressure_ms".into(), col(&|t| t.pressure_ms)),
+            Column::new("skeleton_ms".into(), col(&|t| t.skeleton_ms)),
+            Column::new("other_ms".into(), col(&|t| t.other_ms())),
         ],
     );
     study.finish();

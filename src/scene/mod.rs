@@ -13,6 +13,7 @@
 //! assert_eq!(scene.dim, 2);
 //! ```
 
+pub mod paper;
 mod sampling;
 mod validate;
 

@@ -300,6 +300,8 @@ struct Timing {
     skeleton_ms: Real,
     /// Unknowns of the velocity system times CG iterations, per step.
     unknown_iterations: Real,
+    /// Per velocity term: its name, ms per step building it and ms per step in its products.
+    terms: Vec<(&'static str, Real, Real)>,
 }
 
 impl Timing {
@@ -380,6 +382,16 @@ fn measure<const D: usize>(
                 t.cg_ms += cg.timing.iterations_ms;
                 t.cg_elastic_ms += cg.timing.product_ms("elasticity");
                 t.unknown_iterations += (cg.unknowns * cg.iterations) as Real;
+                for &(name, ms) in &cg.timing.products {
+                    let assembly = cg.timing.assembly_ms(name);
+                    match t.terms.iter_mut().find(|(n, _, _)| *n == name) {
+                        Some(e) => {
+                            e.1 += assembly;
+                            e.2 += ms;
+                        }
+                        None => t.terms.push((name, assembly, ms)),
+                    }
+                }
             }
             t.pressure_iterations += s.pressure.iterations as Real;
             if let Some(cg) = &s.velocity {
@@ -411,6 +423,10 @@ fn measure<const D: usize>(
             &mut t.unknown_iterations,
         ] {
             *x /= n;
+        }
+        for (_, assembly, product) in &mut t.terms {
+            *assembly /= n;
+            *product /= n;
         }
         t.fluid = fluid / steps;
         t.solid = solid / steps;
@@ -483,6 +499,18 @@ fn run_window<const D: usize>(
                 t.skeleton_ms,
                 t.other_ms()
             );
+            if !t.terms.is_empty() {
+                let terms: Vec<String> = t
+                    .terms
+                    .iter()
+                    .map(|(name, a, p)| format!("{name} {a:.2} + {p:.2}"))
+                    .collect();
+                println!(
+                    "{STUDY}: {:<28} velocity terms, ms per step building + in products: {}",
+                    "",
+                    terms.join(", ")
+                );
+            }
             rows.push(t.clone());
             Some(t)
         }

@@ -158,7 +158,8 @@ pub struct ElasticSolid<const D: usize> {
     /// CSR rest neighbourhoods: the neighbours of `k` are `neighbor[offset[k]..offset[k + 1]]`.
     offset: Vec<usize>,
     neighbor: Vec<u32>,
-    /// For each slot (k, l), the slot of (l, k).
+    /// For each slot (k, l), the slot of (l, k) (read by the reference forms the tests compare with).
+    #[cfg(test)]
     reverse: Vec<u32>,
     /// Corrected gradients `g_kl` per slot.
     grad: Vec<Vector<D>>,
@@ -181,22 +182,26 @@ pub struct ElasticSolid<const D: usize> {
     /// `g_lk` per slot (k, l): the reverse slot's gradient, stored in this slot's order so that the force's second
     /// sum streams it.
     reverse_grad: Vec<Vector<D>>,
-    /// Slots per particle in the padded per-slot buffers (the largest neighbourhood).
-    stride: usize,
-    /// For each slot (k, l), the padded index `l · stride + i` of the reverse slot (l, k).
-    reverse_padded: Vec<u32>,
+    /// `c_kl X_kl` per slot (the hourglass weight times the rest offset).
+    hourglass_offset: Vec<Vector<D>>,
+    /// `h_k = Σ_l c_kl X_kl` per particle.
+    hourglass_sum: Vec<Vector<D>>,
+    /// `M_k = Σ_l c_kl X_kl X_klᵀ` per particle.
+    hourglass_moment: Vec<Matrix<D>>,
+    /// `a_k = α_k μ_k` per particle (follows the Lamé parameters).
+    hourglass_scale: Vec<Real>,
     /// The forces at the positions of the last update (elastic and hourglass).
     force: Vec<Vector<D>>,
     /// Buffers of the stiffness products.
     buffers: ProductBuffers<D>,
 }
 
-/// The per-particle and per-slot intermediates of one application of the elastic operator: `Q_k = V_k P_k − B_k`
-/// and the hourglass bond terms `w_kl` (padded to `stride` slots per particle).
+/// The per-particle intermediates of one application of the elastic operator: `Q_k = V_k P_k − B_k` and
+/// `G_k = a_k F_k` (see [`ElasticSolid::apply_operator`]).
 #[derive(Debug, Default)]
 struct OperatorBuffers<const D: usize> {
     q: Vec<Matrix<D>>,
-    w: Vec<Vector<D>>,
+    g: Vec<Matrix<D>>,
 }
 
 /// [`OperatorBuffers`] of the stiffness products, reused by every CG iteration (nothing is allocated there once
@@ -285,7 +290,7 @@ impl<const D: usize> ElasticSolid<D> {
         let rest_offset: Vec<Vector<D>> = (0..neighbor.len())
             .map(|s| rest[neighbor[s] as usize] - rest[owner[s] as usize])
             .collect();
-        let hourglass_weight = (0..neighbor.len())
+        let hourglass_weight: Vec<Real> = (0..neighbor.len())
             .map(|s| {
                 let x = &rest_offset[s];
                 let d2 = x.norm_squared();
@@ -300,13 +305,21 @@ impl<const D: usize> ElasticSolid<D> {
             .map(|s| grad[s] * volume[neighbor[s] as usize])
             .collect();
         let reverse_grad = reverse.iter().map(|&b| grad[b as usize]).collect();
-        let stride = (0..n).map(|k| offset[k + 1] - offset[k]).max().unwrap_or(0);
-        let reverse_padded = reverse
-            .iter()
-            .map(|&b| {
-                let b = b as usize;
-                let l = owner[b] as usize;
-                (l * stride + b - offset[l]) as u32
+        let hourglass_offset: Vec<Vector<D>> = (0..neighbor.len())
+            .map(|s| rest_offset[s] * hourglass_weight[s])
+            .collect();
+        let hourglass_sum = (0..n)
+            .map(|k| {
+                (offset[k]..offset[k + 1])
+                    .map(|s| hourglass_offset[s])
+                    .sum()
+            })
+            .collect();
+        let hourglass_moment = (0..n)
+            .map(|k| {
+                (offset[k]..offset[k + 1])
+                    .map(|s| hourglass_offset[s] * rest_offset[s].transpose())
+                    .sum()
             })
             .collect();
         Self {
@@ -317,6 +330,7 @@ impl<const D: usize> ElasticSolid<D> {
             bloating: vec![0.0; n],
             offset,
             neighbor,
+            #[cfg(test)]
             reverse,
             grad,
             grad_sum,
@@ -328,8 +342,10 @@ impl<const D: usize> ElasticSolid<D> {
             hourglass_diagonal: vec![0.0; n],
             weighted_grad,
             reverse_grad,
-            stride,
-            reverse_padded,
+            hourglass_offset,
+            hourglass_sum,
+            hourglass_moment,
+            hourglass_scale: vec![0.0; n],
             force: vec![Vector::<D>::zeros(); n],
             buffers: ProductBuffers::default(),
         }
@@ -343,6 +359,14 @@ impl<const D: usize> ElasticSolid<D> {
         self.update_hourglass_diagonal();
     }
 
+    /// `a_k = α_k μ_k` and the hourglass energy's Hessian diagonal, after a change of `α` or `μ`.
+    fn update_hourglass_diagonal(&mut self) {
+        self.hourglass_scale = (0..self.len())
+            .map(|k| self.hourglass[k] * self.lame[k].mu)
+            .collect();
+        self.update_hourglass_hessian_diagonal();
+    }
+
     fn has_hourglass(&self) -> bool {
         self.hourglass.iter().any(|&a| a > 0.0)
     }
@@ -354,7 +378,7 @@ impl<const D: usize> ElasticSolid<D> {
 
     /// `∂²E_hg/∂x_j²` per particle: `Σ_kl α_k μ_k c_kl s_kl,j²` with `s_kl,j` the coefficient of `x_j` in
     /// `d_kl` (module docs). Once per change of `α` or `μ`, `O(N n²)` for `n` neighbours.
-    fn update_hourglass_diagonal(&mut self) {
+    fn update_hourglass_hessian_diagonal(&mut self) {
         let mut diag = vec![0.0; self.len()];
         if self.has_hourglass() {
             for k in 0..self.len() {
@@ -497,11 +521,14 @@ impl<const D: usize> ElasticSolid<D> {
     /// ```text
     /// f_m = V_m Σ_l V_l (P_m g_ml − P_l g_lm) − ∂E_hg/∂u_m = Q_m s_m − V_m Σ_l Q_l g_lm + Σ_l (w_ml − w_lm)
     /// ```
-    /// with `Q_k = V_k P_k − B_k`, `w_kl = α_k μ_k c_kl d_kl(u)`, `B_k = Σ_l w_kl X_klᵀ` and `s_m = Σ_l V_l g_ml`
-    /// (the divergence of the stresses and the hourglass gradient of [`hourglass_gradient`](Self::hourglass_gradient)
-    /// in one pass over the slots). Calls `emit(m, f_m, &mut out[m])`. Two parallel passes over the particles, the
-    /// first writing `Q` and `w` into `buffers`, the second reading them; deterministic (every sum is over one
-    /// particle's slots, in order).
+    /// with `Q_k = V_k P_k − B_k`, the bond terms `w_kl = a_k c_kl d_kl(u)` (`a_k = α_k μ_k`) and
+    /// `B_k = Σ_l w_kl X_klᵀ`, `s_m = Σ_l V_l g_ml`: the divergence of the stresses and the hourglass gradient of
+    /// [`hourglass_gradient`](Self::hourglass_gradient) in one pass over the slots. The bond terms are never
+    /// stored: with `δ_kl = u_l − u_k`, `B_k = a_k (Σ_l δ_kl (c_kl X_kl)ᵀ − F_k M_k)` and
+    /// `Σ_l (w_ml − w_lm) = Σ_l c_ml (a_m + a_l) δ_ml − G_m h_m − Σ_l G_l c_ml X_ml` with `G_k = a_k F_k`
+    /// (`X_lm = −X_ml`, `c` symmetric; `h_k`, `M_k` are the rest sums of `c X` and `c X Xᵀ`). Calls
+    /// `emit(m, f_m, &mut out[m])`. Two parallel passes over the particles, the first writing `Q` and `G` into
+    /// `buffers`, the second reading them; deterministic (every sum is over one particle's slots, in order).
     fn apply_operator(
         &self,
         u: &[Vector<D>],
@@ -512,57 +539,51 @@ impl<const D: usize> ElasticSolid<D> {
     ) {
         let n = self.len();
         let hourglass = self.has_hourglass();
-        let OperatorBuffers { q, w } = buffers;
+        let OperatorBuffers { q, g } = buffers;
         q.resize(n, Matrix::<D>::zeros());
-        let stride = if hourglass { self.stride } else { 0 };
-        w.resize(n * stride, Vector::<D>::zeros());
-        let first = |k: usize, qk: &mut Matrix<D>, wk: &mut [Vector<D>]| {
-            let slots = self.slots(k);
-            let uk = u[k];
-            let mut f = Matrix::<D>::zeros();
-            for s in slots.clone() {
-                f += (u[self.neighbor[s] as usize] - uk) * self.weighted_grad[s].transpose();
-            }
-            let mut b = Matrix::<D>::zeros();
-            if hourglass {
-                let a = self.hourglass[k] * self.lame[k].mu;
-                for (i, s) in slots.enumerate() {
-                    let x = &self.rest_offset[s];
-                    let d = u[self.neighbor[s] as usize] - uk - f * x;
-                    let bond = d * (a * self.hourglass_weight[s]);
-                    b += bond * x.transpose();
-                    wk[i] = bond;
+        g.resize(n, Matrix::<D>::zeros());
+        q.par_iter_mut()
+            .with_min_len(MIN_PARALLEL_LEN)
+            .zip(g.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (qk, gk))| {
+                let uk = u[k];
+                let mut f = Matrix::<D>::zeros();
+                let mut a = Matrix::<D>::zeros();
+                for s in self.slots(k) {
+                    let delta = u[self.neighbor[s] as usize] - uk;
+                    f.ger(1.0, &delta, &self.weighted_grad[s], 1.0);
+                    if hourglass {
+                        a.ger(1.0, &delta, &self.hourglass_offset[s], 1.0);
+                    }
                 }
-            }
-            *qk = stress(k, &f) * self.volume[k] - b;
-        };
-        if hourglass {
-            q.par_iter_mut()
-                .with_min_len(MIN_PARALLEL_LEN)
-                .zip(w.par_chunks_mut(stride).with_min_len(MIN_PARALLEL_LEN))
-                .enumerate()
-                .for_each(|(k, (qk, wk))| first(k, qk, wk));
-        } else {
-            q.par_iter_mut()
-                .with_min_len(MIN_PARALLEL_LEN)
-                .enumerate()
-                .for_each(|(k, qk)| first(k, qk, &mut []));
-        }
-        let (q, w) = (&*q, &*w);
+                *qk = stress(k, &f) * self.volume[k];
+                if hourglass {
+                    let scale = self.hourglass_scale[k];
+                    *qk -= (a - f * self.hourglass_moment[k]) * scale;
+                    *gk = f * scale;
+                }
+            });
+        let (q, g) = (&*q, &*g);
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(m, o)| {
-                let slots = self.slots(m);
                 let mut back = Vector::<D>::zeros();
-                for s in slots.clone() {
-                    back += q[self.neighbor[s] as usize] * self.reverse_grad[s];
+                let mut bonds = Vector::<D>::zeros();
+                for s in self.slots(m) {
+                    let l = self.neighbor[s] as usize;
+                    back.gemv(1.0, &q[l], &self.reverse_grad[s], 1.0);
+                    if hourglass {
+                        let weight = self.hourglass_weight[s]
+                            * (self.hourglass_scale[m] + self.hourglass_scale[l]);
+                        bonds += (u[l] - u[m]) * weight;
+                        bonds.gemv(-1.0, &g[l], &self.hourglass_offset[s], 1.0);
+                    }
                 }
                 let mut f = q[m] * self.grad_sum[m] - back * self.volume[m];
                 if hourglass {
-                    for (i, s) in slots.enumerate() {
-                        f += w[m * stride + i] - w[self.reverse_padded[s] as usize];
-                    }
+                    f += bonds - g[m] * self.hourglass_sum[m];
                 }
                 emit(m, f, o);
             });
@@ -669,25 +690,27 @@ impl<const D: usize> ElasticSolid<D> {
     /// neighbour's `F_l` by `V_m a g_lmᵀ`; with `M_R(b) = R (μ (‖b‖² I + b bᵀ) + λ b bᵀ) Rᵀ` this gives
     /// `K_mm = −V_m (M_{R_m}(s_m) + V_m Σ_l V_l M_{R_l}(g_lm))`.
     pub fn add_stiffness_diagonal(&self, out: &mut [Matrix<D>]) {
-        // R (μ ‖b‖² I + (μ + λ) b bᵀ) Rᵀ = μ ‖b‖² I + (μ + λ) (R b)(R b)ᵀ, R being orthogonal.
-        let block = |lame: &Lame, r: &Matrix<D>, b: &Vector<D>| {
-            let rb = r * b;
-            Matrix::<D>::identity() * (lame.mu * b.norm_squared())
-                + rb * rb.transpose() * (lame.mu + lame.lambda)
-        };
+        // R (μ ‖b‖² I + (μ + λ) b bᵀ) Rᵀ = μ ‖b‖² I + (μ + λ) (R b)(R b)ᵀ, R being orthogonal: per slot one rotation
+        // of a vector, an isotropic part summed as a scalar and a rank-one update.
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
             .for_each(|(m, o)| {
-                let mut neighbours = Matrix::<D>::zeros();
+                let mut iso = 0.0;
+                let mut outer = Matrix::<D>::zeros();
                 for s in self.slots(m) {
                     let l = self.neighbor[s] as usize;
-                    let back = self.reverse[s] as usize;
-                    neighbours +=
-                        block(&self.lame[l], &self.rotation[l], &self.grad[back]) * self.volume[l];
+                    let (g, lame, v) = (&self.reverse_grad[s], &self.lame[l], self.volume[l]);
+                    let c = self.rotation[l] * g;
+                    iso += v * lame.mu * g.norm_squared();
+                    outer.ger(v * (lame.mu + lame.lambda), &c, &c, 1.0);
                 }
-                let own = block(&self.lame[m], &self.rotation[m], &self.grad_sum[m]);
-                *o -= (own + neighbours * self.volume[m]) * self.volume[m]
+                let (b, lame, vm) = (&self.grad_sum[m], &self.lame[m], self.volume[m]);
+                let c = self.rotation[m] * b;
+                iso = lame.mu * b.norm_squared() + iso * vm;
+                outer *= vm;
+                outer.ger(lame.mu + lame.lambda, &c, &c, 1.0);
+                *o -= (Matrix::<D>::identity() * iso + outer) * vm
                     + Matrix::<D>::identity() * self.hourglass_diagonal[m];
             });
     }

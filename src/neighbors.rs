@@ -32,6 +32,9 @@ const fn bits_per_axis(d: usize) -> u32 {
 #[derive(Clone, Debug)]
 pub struct Grid<const D: usize> {
     cell_size: Real,
+    /// True if some axis has more cells than a key can hold, so that points beyond the last cell were stored in
+    /// it (and queries beyond it must look there).
+    clamped: bool,
     origin: [Real; D],
     /// Largest cell coordinate per axis (cells are `0..=max_cell[d]`).
     max_cell: [i64; D],
@@ -53,6 +56,7 @@ impl<const D: usize> Default for Grid<D> {
     fn default() -> Self {
         Self {
             cell_size: 1.0,
+            clamped: false,
             origin: [0.0; D],
             max_cell: [0; D],
             keys: Vec::new(),
@@ -67,6 +71,7 @@ impl<const D: usize> Grid<D> {
     /// Builds the grid of `points` with cells of edge `cell_size` (the kernel support `H`).
     pub fn build(points: &[Vector<D>], cell_size: Real) -> Self {
         assert!(cell_size > 0.0);
+        let mut clamped = false;
         let mut origin = [0.0; D];
         let mut max_cell = [0i64; D];
         if !points.is_empty() {
@@ -100,16 +105,21 @@ impl<const D: usize> Grid<D> {
                 } else {
                     0.0
                 };
+                clamped |= extent > limit as Real;
                 max_cell[d] = (extent as i64).clamp(0, limit);
             }
         }
         let mut grid = Self {
             cell_size,
+            clamped,
             origin,
             max_cell,
             ..Default::default()
         };
-        let cells: usize = max_cell.iter().map(|&m| m as usize + 1).product();
+        let cells = max_cell
+            .iter()
+            .try_fold(1usize, |c, &m| c.checked_mul(m as usize + 1))
+            .unwrap_or(usize::MAX);
         if !points.is_empty() && cells <= DENSE_CELLS_PER_POINT * points.len() + 4096 {
             // Counting sort by linear cell index: the same order as sorting by key (axis 0 fastest), in O(n).
             let linear: Vec<u32> = points
@@ -213,8 +223,13 @@ impl<const D: usize> Grid<D> {
         if self.order.is_empty() {
             return;
         }
-        let c = self.cell(p);
-        // Clamp to the grid: points beyond the last cell were stored in it (see `clamped_cell`).
+        // Clamp to the grid: points beyond the last cell were stored in it (see `clamped_cell`), so a query beyond
+        // it looks there too; otherwise a query more than a cell outside has no candidates.
+        let c = if self.clamped {
+            self.clamped_cell(p)
+        } else {
+            self.cell(p)
+        };
         let mut lo = [0i64; D];
         let mut hi = [0i64; D];
         for d in 0..D {
@@ -608,9 +623,16 @@ mod tests {
         far.push(Vector::<D>::repeat(5e3));
         far.push(Vector::<D>::repeat(5e3 + 0.05));
         check(&far, &far, r, true);
-        // The compact box takes the dense cell table, the far-flung one the sorted keys: both paths are checked.
+        // Beyond the keys' range per axis: points clamped into the last cell, found by queries beyond it.
+        let mut huge = pts.clone();
+        huge.push(Vector::<D>::repeat(1e9));
+        huge.push(Vector::<D>::repeat(1e9 + 0.05));
+        check(&huge, &huge, r, true);
+        // The compact box takes the dense cell table, the far-flung ones the sorted keys: all paths are checked.
         assert!(!Grid::build(&pts, r).dense.is_empty());
-        assert!(Grid::build(&far, r).dense.is_empty());
+        let (sparse, clamped) = (Grid::build(&far, r), Grid::build(&huge, r));
+        assert!(sparse.dense.is_empty() && !sparse.clamped);
+        assert!(clamped.dense.is_empty() && clamped.clamped);
         // Empty sets.
         check::<D>(&[], &pts, r, false);
         check::<D>(&pts[..10], &[], r, false);

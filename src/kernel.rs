@@ -73,10 +73,22 @@ impl<const D: usize> CubicSpline<D> {
         }
     }
 
+    /// `(W(x, H), ∇_x W(x, H))` with one distance: the same values as [`w`](Self::w) and
+    /// [`grad_w`](Self::grad_w).
+    #[inline]
+    pub fn w_and_grad(&self, x: &Vector<D>) -> (Real, Vector<D>) {
+        let r = x.norm();
+        (self.w_of_distance(r), self.grad_of_distance(x, r))
+    }
+
     /// `∇_x W(x, H)`, pointing from the neighbour towards `x` scaled by `dW/d|x|` (which is ≤ 0).
     #[inline]
     pub fn grad_w(&self, x: &Vector<D>) -> Vector<D> {
-        let r = x.norm();
+        self.grad_of_distance(x, x.norm())
+    }
+
+    #[inline]
+    fn grad_of_distance(&self, x: &Vector<D>, r: Real) -> Vector<D> {
         let q = r * self.inv_support;
         if r <= 1e-9 * self.support || q >= 1.0 {
             return Vector::<D>::zeros();

@@ -8,6 +8,10 @@
 //! per point (nearly always), a dense table of cell starts (a counting sort) replaces the keys: each row is then
 //! one contiguous slice of the sorted points, found without a search.
 //!
+//! [`VerletLists`] keeps the candidates within `(1 + SKIN) H` between steps and searches again only after the
+//! points have moved `SKIN · H` (each step filters the candidates to the exact lists): the solver's lists of moving
+//! particles go through it.
+//!
 //! [`NeighborList`] stores, for each query point, the neighbours within the support radius in one index array with
 //! offsets (CSR), and caches `W` and `∇W` per pair: positions stay fixed from the neighbour search to the end of a
 //! step (MODEL.md Sec. 3.5), so every solver iteration reuses them instead of re-evaluating the kernel.
@@ -44,6 +48,8 @@ pub struct Grid<const D: usize> {
     starts: Vec<u32>,
     /// Point indices sorted by cell, then by index.
     order: Vec<u32>,
+    /// The points' positions in the order of `order`, so that a query streams its candidates' positions.
+    sorted: Vec<Vector<D>>,
     /// Where the grid's box has few cells for its points (the usual case): `dense[c]..dense[c + 1]` is the range of
     /// `order` in the cell of linear index `c = c_0 + n_0 (c_1 + n_1 c_2)` (empty: use `keys` and `starts`).
     dense: Vec<u32>,
@@ -62,6 +68,7 @@ impl<const D: usize> Default for Grid<D> {
             keys: Vec::new(),
             starts: Vec::new(),
             order: Vec::new(),
+            sorted: Vec::new(),
             dense: Vec::new(),
         }
     }
@@ -141,6 +148,7 @@ impl<const D: usize> Grid<D> {
                 order[*at as usize] = i as u32;
                 *at += 1;
             }
+            grid.sorted = order.iter().map(|&i| points[i as usize]).collect();
             grid.order = order;
             grid.dense = dense;
             return grid;
@@ -152,6 +160,7 @@ impl<const D: usize> Grid<D> {
             .collect();
         pairs.par_sort_unstable();
         grid.order = pairs.iter().map(|&(_, i)| i).collect();
+        grid.sorted = grid.order.iter().map(|&i| points[i as usize]).collect();
         for (pos, &(k, _)) in pairs.iter().enumerate() {
             if grid.keys.last() != Some(&k) {
                 grid.keys.push(k);
@@ -217,9 +226,10 @@ impl<const D: usize> Grid<D> {
         k
     }
 
-    /// Calls `f(j)` for every point `j` of this grid in the cells around `p` (a superset of the neighbours).
+    /// Calls `f(j, x_j)` for every point `j` (at `x_j`) of this grid in the cells around `p` (a superset of the
+    /// neighbours).
     #[inline]
-    pub fn for_each_candidate(&self, p: &Vector<D>, mut f: impl FnMut(u32)) {
+    pub fn for_each_candidate(&self, p: &Vector<D>, mut f: impl FnMut(u32, &Vector<D>)) {
         if self.order.is_empty() {
             return;
         }
@@ -253,15 +263,16 @@ impl<const D: usize> Grid<D> {
                 // The row's cells are consecutive in the table, so their points are one slice of `order`.
                 let (c0, c1) = (self.linear(&first), self.linear(&last));
                 let range = self.dense[c0] as usize..self.dense[c1 + 1] as usize;
-                for &j in &self.order[range] {
-                    f(j);
+                for (&j, x) in self.order[range.clone()].iter().zip(&self.sorted[range]) {
+                    f(j, x);
                 }
             } else {
                 let (k0, k1) = (self.key(&first), self.key(&last));
                 let mut c = self.keys.partition_point(|&k| k < k0);
                 while c < self.keys.len() && self.keys[c] <= k1 {
-                    for &j in &self.order[self.starts[c] as usize..self.starts[c + 1] as usize] {
-                        f(j);
+                    let range = self.starts[c] as usize..self.starts[c + 1] as usize;
+                    for (&j, x) in self.order[range.clone()].iter().zip(&self.sorted[range]) {
+                        f(j, x);
                     }
                     c += 1;
                 }
@@ -280,6 +291,76 @@ impl<const D: usize> Grid<D> {
                 d += 1;
             }
         }
+    }
+}
+
+/// Neighbour lists kept across steps with a skin (Verlet lists): the candidates within `(1 + skin) H` are searched
+/// only when the points have moved too far since the last search, and every step filters them to the exact lists
+/// within `H`, caching the kernel in the same pass. Exact: a pair within `H` now was within
+/// `H + d_q + d_d ≤ (1 + skin) H` at the search, `d_q` and `d_d` the largest displacements of query and data
+/// points since then, and a search runs whenever `d_q + d_d > skin H`. Displacements are measured per index, so
+/// anything that changes which particle an index holds (a re-sort, a source) either keeps the bound or exceeds it;
+/// a change of either count forces a search. Deterministic: the lists keep the candidates' order.
+#[derive(Clone, Debug, Default)]
+pub struct VerletLists<const D: usize> {
+    candidates: NeighborList<D>,
+    queries: Vec<Vector<D>>,
+    data: Vec<Vector<D>>,
+    searches: u64,
+}
+
+/// The skin of [`VerletLists`], relative to the support radius: candidates are `(1 + SKIN)³ ≈ 1.33` times the
+/// neighbours in 3D, and a search runs after the points have moved `SKIN · H` in all.
+pub const SKIN: Real = 0.1;
+
+impl<const D: usize> VerletLists<D> {
+    /// The exact lists of `queries` among `data` within `radius`, with kernel caches; `same_set` as in
+    /// [`NeighborList::build`]. Searches again (building its own grid of `data`) only when needed.
+    pub fn update(
+        &mut self,
+        queries: &[Vector<D>],
+        data: &[Vector<D>],
+        radius: Real,
+        same_set: bool,
+        kernel: &CubicSpline<D>,
+    ) -> NeighborList<D> {
+        let largest = |now: &[Vector<D>], then: &[Vector<D>]| {
+            now.par_iter()
+                .zip(then.par_iter())
+                .map(|(a, b)| (a - b).norm_squared())
+                .reduce(|| 0.0, Real::max)
+                .sqrt()
+        };
+        let stale = self.searches == 0
+            || queries.len() != self.queries.len()
+            || data.len() != self.data.len()
+            || {
+                let moved = largest(queries, &self.queries)
+                    + if same_set {
+                        0.0
+                    } else {
+                        largest(data, &self.data)
+                    };
+                // With one set, both ends of a pair are query points.
+                let moved = if same_set { 2.0 * moved } else { moved };
+                moved > SKIN * radius || moved.is_nan()
+            };
+        if stale {
+            let reach = radius * (1.0 + SKIN);
+            let grid = Grid::build(data, reach);
+            self.candidates = NeighborList::build(queries, data, &grid, reach, same_set);
+            self.queries.clear();
+            self.queries.extend_from_slice(queries);
+            self.data.clear();
+            self.data.extend_from_slice(data);
+            self.searches += 1;
+        }
+        self.candidates.filtered(queries, data, radius, kernel)
+    }
+
+    /// Number of spatial searches so far.
+    pub fn searches(&self) -> u64 {
+        self.searches
     }
 }
 
@@ -311,6 +392,11 @@ impl<const D: usize> NeighborList<D> {
         radius: Real,
         same_set: bool,
     ) -> Self {
+        debug_assert_eq!(
+            data.len(),
+            grid.order.len(),
+            "the grid holds the data points"
+        );
         let r2 = radius * radius;
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = queries
             .par_chunks(QUERY_CHUNK)
@@ -321,8 +407,8 @@ impl<const D: usize> NeighborList<D> {
                 for (k, p) in chunk.iter().enumerate() {
                     let i = (c * QUERY_CHUNK + k) as u32;
                     let before = idx.len();
-                    grid.for_each_candidate(p, |j| {
-                        if (same_set && j == i) || (p - data[j as usize]).norm_squared() >= r2 {
+                    grid.for_each_candidate(p, |j, x| {
+                        if (same_set && j == i) || (p - x).norm_squared() >= r2 {
                             return;
                         }
                         idx.push(j);
@@ -348,6 +434,63 @@ impl<const D: usize> NeighborList<D> {
             w: Vec::new(),
             grad_w: Vec::new(),
         }
+    }
+
+    /// The pairs of this list closer than `radius` at positions `queries`, `data`, in this list's order, with
+    /// `W` and `∇W` cached (what [`build`](Self::build) and [`cache_kernel`](Self::cache_kernel) would give, up to
+    /// the order of each point's neighbours).
+    pub fn filtered(
+        &self,
+        queries: &[Vector<D>],
+        data: &[Vector<D>],
+        radius: Real,
+        kernel: &CubicSpline<D>,
+    ) -> Self {
+        let r2 = radius * radius;
+        type Chunk<const D: usize> = (Vec<u32>, Vec<u32>, Vec<PairReal>, Vec<[PairReal; D]>);
+        let chunks: Vec<Chunk<D>> = queries
+            .par_chunks(QUERY_CHUNK)
+            .enumerate()
+            .map(|(c, chunk)| {
+                let first = c * QUERY_CHUNK;
+                let pairs = (self.offsets[first + chunk.len()] - self.offsets[first]) as usize;
+                let mut counts = Vec::with_capacity(chunk.len());
+                let mut idx = Vec::with_capacity(pairs);
+                let mut w = Vec::with_capacity(pairs);
+                let mut g = Vec::with_capacity(pairs);
+                for (k, p) in chunk.iter().enumerate() {
+                    let before = idx.len();
+                    for &j in self.of(first + k) {
+                        let x = p - data[j as usize];
+                        if x.norm_squared() < r2 {
+                            let (wx, gw) = kernel.w_and_grad(&x);
+                            idx.push(j);
+                            w.push(wx as PairReal);
+                            g.push(std::array::from_fn(|d| gw[d] as PairReal));
+                        }
+                    }
+                    counts.push((idx.len() - before) as u32);
+                }
+                (counts, idx, w, g)
+            })
+            .collect();
+        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+        let mut out = Self {
+            offsets: Vec::with_capacity(queries.len() + 1),
+            indices: Vec::with_capacity(total),
+            w: Vec::with_capacity(total),
+            grad_w: Vec::with_capacity(total),
+        };
+        out.offsets.push(0u32);
+        for (counts, idx, w, g) in chunks {
+            for n in counts {
+                out.offsets.push(out.offsets.last().unwrap() + n);
+            }
+            out.indices.extend_from_slice(&idx);
+            out.w.extend_from_slice(&w);
+            out.grad_w.extend_from_slice(&g);
+        }
+        out
     }
 
     /// Evaluates and caches `W` and `∇W` for every stored pair.
@@ -381,8 +524,8 @@ impl<const D: usize> NeighborList<D> {
             for i in i0..i1 {
                 for p in offsets[i] as usize..offsets[i + 1] as usize {
                     let x = queries[i] - data[indices[p] as usize];
-                    w[p - base] = kernel.w(&x) as PairReal;
-                    let gw = kernel.grad_w(&x);
+                    let (wx, gw) = kernel.w_and_grad(&x);
+                    w[p - base] = wx as PairReal;
                     g[p - base] = std::array::from_fn(|d| gw[d] as PairReal);
                 }
             }
@@ -648,6 +791,61 @@ mod tests {
         suite::<3>();
     }
 
+    /// Point `i`'s neighbours with their cached kernel values, bit for bit, sorted.
+    fn sorted_pairs(l: &NeighborList<3>, i: usize) -> Vec<(u32, u64, [u64; 3])> {
+        let mut v: Vec<(u32, u64, [u64; 3])> = l
+            .range(i)
+            .map(|p| {
+                (
+                    l.index(p) as u32,
+                    l.w(p).to_bits(),
+                    l.grad_w(p).map(|c| c.to_bits()).into(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn verlet_lists_equal_a_fresh_search_as_the_points_move() {
+        let mut seed = 5;
+        let k = CubicSpline::<3>::new(0.12);
+        let h = k.support();
+        let mut a = random_points::<3>(1200, 1.0, &mut seed);
+        let mut b = random_points::<3>(800, 1.0, &mut seed);
+        let (mut same, mut cross) = (VerletLists::default(), VerletLists::default());
+        // Steps of 0.2 % of H keep the candidates for a while; a jump of H forces a search.
+        for step in 0..12 {
+            let amplitude = if step == 8 { h } else { 0.002 * h };
+            for p in a.iter_mut().chain(b.iter_mut()) {
+                *p += random_points::<3>(1, amplitude, &mut seed)[0];
+            }
+            for (cache, data, same_set) in [(&mut same, &a, true), (&mut cross, &b, false)] {
+                let got = cache.update(&a, data, h, same_set, &k);
+                let mut want = NeighborList::build(&a, data, &Grid::build(data, h), h, same_set);
+                want.cache_kernel(&a, data, &k);
+                for i in 0..a.len() {
+                    assert_eq!(
+                        sorted_pairs(&got, i),
+                        sorted_pairs(&want, i),
+                        "step {step}, point {i}"
+                    );
+                }
+            }
+        }
+        assert!(
+            same.searches() >= 2 && same.searches() < 12,
+            "{}",
+            same.searches()
+        );
+        assert!(
+            cross.searches() >= 2 && cross.searches() < 12,
+            "{}",
+            cross.searches()
+        );
+    }
+
     #[test]
     fn transpose_equals_the_reverse_spatial_query() {
         let mut seed = 11;
@@ -661,28 +859,7 @@ mod tests {
         let t = ab.transpose(b.len());
         assert_eq!(t.len(), b.len());
         for j in 0..b.len() {
-            let mut got: Vec<(u32, u64, [u64; 3])> = t
-                .range(j)
-                .map(|p| {
-                    (
-                        t.index(p) as u32,
-                        t.w(p).to_bits(),
-                        t.grad_w(p).map(|c| c.to_bits()).into(),
-                    )
-                })
-                .collect();
-            let mut want: Vec<(u32, u64, [u64; 3])> = ba
-                .range(j)
-                .map(|p| {
-                    (
-                        ba.index(p) as u32,
-                        ba.w(p).to_bits(),
-                        ba.grad_w(p).map(|c| c.to_bits()).into(),
-                    )
-                })
-                .collect();
-            got.sort();
-            want.sort();
+            let (got, want) = (sorted_pairs(&t, j), sorted_pairs(&ba, j));
             assert_eq!(got, want, "reverse neighbours of point {j}");
         }
     }

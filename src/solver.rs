@@ -28,7 +28,7 @@ use crate::model::skeleton_pressure::SkeletonStats;
 use crate::model::{
     capillary, coupling, density, drag, elasticity, implicit, pressure, solid_friction, viscosity,
 };
-use crate::neighbors::{Grid, NeighborList};
+use crate::neighbors::{Grid, NeighborList, VerletLists};
 use crate::particles::{BoundaryParticles, FluidParticles, SolidParticles};
 use crate::scene::{
     self, BodyKind, Boundary, BoxShape, Coupling, Lattice, PressureSolverSettings, Scene,
@@ -242,11 +242,16 @@ pub struct Simulation<const D: usize> {
     boundary_fluid: NeighborList<D>,
     solid: SolidParticles<D>,
     bodies: Vec<Body>,
-    solid_grid: Grid<D>,
     fluid_solid: NeighborList<D>,
     solid_fluid: NeighborList<D>,
     /// Solid–solid lists of deforming bodies (empty without elastic bodies).
     solid_solid: NeighborList<D>,
+    /// The candidates behind the lists that are searched only when the particles have moved far enough
+    /// (fluid–fluid, fluid–wall, fluid–solid, and solid–solid of deforming bodies).
+    fluid_fluid_cache: VerletLists<D>,
+    fluid_boundary_cache: VerletLists<D>,
+    fluid_solid_cache: VerletLists<D>,
+    solid_solid_cache: VerletLists<D>,
     /// Solid–wall lists of elastic bodies with wall friction (empty otherwise).
     solid_boundary: NeighborList<D>,
     /// Kinematic skeleton viscosity `ν_s` per solid particle (0 outside elastic bodies).
@@ -591,7 +596,10 @@ impl<const D: usize> Simulation<D> {
             elastic_ms: 0.0,
             solid,
             bodies,
-            solid_grid,
+            fluid_fluid_cache: VerletLists::default(),
+            fluid_boundary_cache: VerletLists::default(),
+            fluid_solid_cache: VerletLists::default(),
+            solid_solid_cache: VerletLists::default(),
             fluid_solid: NeighborList::default(),
             solid_fluid: NeighborList::default(),
             solid_solid: NeighborList::default(),
@@ -793,31 +801,23 @@ impl<const D: usize> Simulation<D> {
 
     fn update_neighbors_on_pool(&mut self) {
         let h = self.kernel.support();
-        let mut grid = Grid::build(&self.fluid.position, h);
         if self.step % RESORT_INTERVAL == 0 {
-            let order = grid.sorted_order().to_vec();
+            let order = Grid::build(&self.fluid.position, h).sorted_order().to_vec();
             self.fluid.permute(&order);
-            grid = Grid::build(&self.fluid.position, h);
         }
         let x = &self.fluid.position;
-        self.fluid_fluid = NeighborList::build(x, x, &grid, h, true);
-        self.fluid_fluid.cache_kernel(x, x, &self.kernel);
+        self.fluid_fluid = self.fluid_fluid_cache.update(x, x, h, true, &self.kernel);
         self.fluid_boundary =
-            NeighborList::build(x, &self.boundary.position, &self.boundary_grid, h, false);
-        self.fluid_boundary
-            .cache_kernel(x, &self.boundary.position, &self.kernel);
+            self.fluid_boundary_cache
+                .update(x, &self.boundary.position, h, false, &self.kernel);
         // Wall–fluid lists are the transpose of the fluid–wall lists (no second spatial query).
         self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
         if self.has_solids() {
             let t = Instant::now();
-            if self.solids_move() {
-                self.solid_grid = Grid::build(&self.solid.position, h);
-            }
             if self.elastic.is_some() {
                 // Deforming bodies: Σ_l V_l W_kl and Eq. 3 change with the positions.
                 let s = &self.solid.position;
-                self.solid_solid = NeighborList::build(s, s, &self.solid_grid, h, true);
-                self.solid_solid.cache_kernel(s, s, &self.kernel);
+                self.solid_solid = self.solid_solid_cache.update(s, s, h, true, &self.kernel);
                 density::solid_volume_sum(
                     &self.solid.volume,
                     &self.solid_solid,
@@ -837,8 +837,7 @@ impl<const D: usize> Simulation<D> {
                 }
             }
             let s = &self.solid.position;
-            self.fluid_solid = NeighborList::build(x, s, &self.solid_grid, h, false);
-            self.fluid_solid.cache_kernel(x, s, &self.kernel);
+            self.fluid_solid = self.fluid_solid_cache.update(x, s, h, false, &self.kernel);
             let (list, origin) = self.fluid_solid.transpose_with_origin(self.solid.len());
             self.solid_fluid = list;
             self.solid_fluid_origin = origin;

@@ -70,6 +70,11 @@ pub fn vector_from_slice<const D: usize>(v: &[Real]) -> Option<Vector<D>> {
     (v.len() == D).then(|| Vector::<D>::from_column_slice(v))
 }
 
+/// Wall-clock milliseconds since `start` (the step statistics' timings).
+pub fn ms_since(start: std::time::Instant) -> Real {
+    start.elapsed().as_secs_f64() * 1e3
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -333,7 +333,7 @@ impl<const D: usize> VerletLists<D> {
         };
         let stale = self.searches == 0
             || queries.len() != self.queries.len()
-            || data.len() != self.data.len()
+            || (!same_set && data.len() != self.data.len())
             || {
                 let moved = largest(queries, &self.queries)
                     + if same_set {
@@ -351,8 +351,11 @@ impl<const D: usize> VerletLists<D> {
             self.candidates = NeighborList::build(queries, data, &grid, reach, same_set);
             self.queries.clear();
             self.queries.extend_from_slice(queries);
+            // One set: the query positions are the data positions.
             self.data.clear();
-            self.data.extend_from_slice(data);
+            if !same_set {
+                self.data.extend_from_slice(data);
+            }
             self.searches += 1;
         }
         self.candidates.filtered(queries, data, radius, kernel)

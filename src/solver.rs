@@ -21,7 +21,8 @@ use crate::bodies::{self, ContactShape, ContactWall, ElasticBodies, RigidBody};
 use crate::kernel::CubicSpline;
 use crate::kinematic::MovingWall;
 use crate::math::{
-    max_along, max_deterministic, sum_deterministic, vector_from_slice, Matrix, Real, Vector,
+    max_along, max_deterministic, ms_since, sum_deterministic, vector_from_slice, Matrix, Real,
+    Vector,
 };
 use crate::model::elasticity::{Lame, SaturationResponse, DEFAULT_HOURGLASS_CONTROL};
 use crate::model::skeleton_pressure::SkeletonStats;
@@ -47,10 +48,6 @@ fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     } else {
         rayon::scope(|_| f())
     }
-}
-
-fn ms_since(t: Instant) -> Real {
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 /// Saturation (Eq. 12) from which a skeleton sample carries a pore pressure of its own (see `model::pressure`).
@@ -991,73 +988,8 @@ impl<const D: usize> Simulation<D> {
             solid_density: &self.solid.density,
             saturation: &self.solid.saturation,
         };
-        // Strong coupling: the free elastic particles' velocities are unknowns after the fluid's.
-        let unknowns =
-            self.elastic
-                .as_ref()
-                .filter(|_| !explicit)
-                .map(|e| coupling::SolidUnknowns {
-                    offset: nf,
-                    solid_of: &e.index,
-                    unknown_of: e.unknown_index(),
-                    to_fluid: &self.solid_fluid,
-                    origin: &self.solid_fluid_origin,
-                });
-        let t_drag = Instant::now();
-        let drag = need_drag.then(|| {
-            let d = drag::Drag::new(
-                self.kernel.support(),
-                &self.fluid_solid,
-                &state,
-                &self.solid_drag,
-            );
-            match unknowns {
-                Some(u) => d.with_unknowns(u),
-                None => d,
-            }
-        });
-        if need_drag {
-            assembly.push(("drag", ms_since(t_drag)));
-        }
-        let t_capillary = Instant::now();
-        let capillary = need_capillary.then(|| {
-            let c = capillary::Capillary::new(
-                &self.fluid_solid,
-                &state,
-                &self.solid_adhesion,
-                &self.solid_falloff,
-                dt,
-            );
-            match unknowns {
-                Some(u) => c.with_unknowns(u),
-                None => c,
-            }
-        });
-        if need_capillary {
-            assembly.push(("capillary", ms_since(t_capillary)));
-        }
-        if self.has_solids() {
-            self.porous_ms += ms_since(t);
-        }
-        let t_visc = Instant::now();
-        let visc = need_visc.then(|| {
-            viscosity::Viscosity::new(
-                self.settings.viscosity,
-                self.kernel.support(),
-                &self.fluid_fluid,
-                &self.fluid.position,
-                &self.fluid.mass,
-                // Eq. 18 weights pairs with the fluid-phase density ρ̃ of Eq. 4.
-                &self.fluid.density,
-            )
-        });
-        if need_visc {
-            assembly.push(("viscosity", ms_since(t_visc)));
-        }
-        let elastic_term = self.elastic.as_ref().map(|e| e.term(nf, dt));
-        // Friction of the elastic skeletons (internal damping, walls): their velocities are unknowns also with
-        // explicit coupling.
-        let t = Instant::now();
+        // The free elastic particles' velocities are unknowns after the fluid's: of the solid friction always, and
+        // of drag and adhesion with strong coupling.
         let solid_unknowns = self.elastic.as_ref().map(|e| coupling::SolidUnknowns {
             offset: nf,
             solid_of: &e.index,
@@ -1065,43 +997,89 @@ impl<const D: usize> Simulation<D> {
             to_fluid: &self.solid_fluid,
             origin: &self.solid_fluid_origin,
         });
-        let t_skeleton = Instant::now();
-        let skeleton_viscosity = solid_unknowns
-            .filter(|_| self.solid_skeleton_viscosity.iter().any(|&nu| nu > 0.0))
-            .map(|u| {
-                solid_friction::SkeletonViscosity::new(
+        let unknowns = solid_unknowns.filter(|_| !explicit);
+        let drag = assembled(&mut assembly, || {
+            need_drag.then(|| {
+                let d = drag::Drag::new(
                     self.kernel.support(),
-                    &self.solid_solid,
-                    &self.solid.position,
-                    &self.solid.mass,
-                    &self.solid.volume,
-                    &self.solid.body,
-                    &self.solid_skeleton_viscosity,
-                    u,
-                )
-            });
-        if skeleton_viscosity.is_some() {
-            assembly.push(("skeleton_viscosity", ms_since(t_skeleton)));
+                    &self.fluid_solid,
+                    &state,
+                    &self.solid_drag,
+                );
+                match unknowns {
+                    Some(u) => d.with_unknowns(u),
+                    None => d,
+                }
+            })
+        });
+        let capillary = assembled(&mut assembly, || {
+            need_capillary.then(|| {
+                let c = capillary::Capillary::new(
+                    &self.fluid_solid,
+                    &state,
+                    &self.solid_adhesion,
+                    &self.solid_falloff,
+                    dt,
+                );
+                match unknowns {
+                    Some(u) => c.with_unknowns(u),
+                    None => c,
+                }
+            })
+        });
+        if self.has_solids() {
+            self.porous_ms += ms_since(t);
         }
-        let t_wall = Instant::now();
-        let wall_friction = solid_unknowns
-            .filter(|_| self.solid_boundary.pair_count() > 0)
-            .map(|u| {
-                solid_friction::WallFriction::new(
+        let visc = assembled(&mut assembly, || {
+            need_visc.then(|| {
+                viscosity::Viscosity::new(
+                    self.settings.viscosity,
                     self.kernel.support(),
-                    &self.solid_boundary,
-                    &self.solid.position,
-                    &self.boundary.position,
-                    &self.boundary.volume,
-                    &self.boundary.velocity,
-                    &self.solid.mass,
-                    &self.solid_wall_friction,
-                    u,
+                    &self.fluid_fluid,
+                    &self.fluid.position,
+                    &self.fluid.mass,
+                    // Eq. 18 weights pairs with the fluid-phase density ρ̃ of Eq. 4.
+                    &self.fluid.density,
                 )
-            });
-        if wall_friction.is_some() {
-            assembly.push(("wall_friction", ms_since(t_wall)));
-        }
+            })
+        });
+        let elastic_term = self.elastic.as_ref().map(|e| e.term(nf, dt));
+        // Friction of the elastic skeletons (internal damping, walls): their velocities are unknowns also with
+        // explicit coupling.
+        let t = Instant::now();
+        let skeleton_viscosity = assembled(&mut assembly, || {
+            solid_unknowns
+                .filter(|_| self.solid_skeleton_viscosity.iter().any(|&nu| nu > 0.0))
+                .map(|u| {
+                    solid_friction::SkeletonViscosity::new(
+                        self.kernel.support(),
+                        &self.solid_solid,
+                        &self.solid.position,
+                        &self.solid.mass,
+                        &self.solid.volume,
+                        &self.solid.body,
+                        &self.solid_skeleton_viscosity,
+                        u,
+                    )
+                })
+        });
+        let wall_friction = assembled(&mut assembly, || {
+            solid_unknowns
+                .filter(|_| self.solid_boundary.pair_count() > 0)
+                .map(|u| {
+                    solid_friction::WallFriction::new(
+                        self.kernel.support(),
+                        &self.solid_boundary,
+                        &self.solid.position,
+                        &self.boundary.position,
+                        &self.boundary.volume,
+                        &self.boundary.velocity,
+                        &self.solid.mass,
+                        &self.solid_wall_friction,
+                        u,
+                    )
+                })
+        });
         if self.elastic.is_some() {
             self.elastic_ms += ms_since(t);
         }
@@ -1751,6 +1729,19 @@ impl<const D: usize> Simulation<D> {
             position: x.iter().copied().collect(),
         })
     }
+}
+
+/// The term `build` gives (`None` if the scene does not need it), its building time noted in `log` under its name.
+fn assembled<const D: usize, T: implicit::VelocityTerm<D>>(
+    log: &mut Vec<(&'static str, Real)>,
+    build: impl FnOnce() -> Option<T>,
+) -> Option<T> {
+    let start = Instant::now();
+    let term = build();
+    if let Some(t) = &term {
+        log.push((t.name(), ms_since(start)));
+    }
+    term
 }
 
 /// `value` of each solid particle's body if the body is elastic, else 0.

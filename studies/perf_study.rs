@@ -451,20 +451,8 @@ fn print_growth(series: &str, runs: &[Timing], threads: usize) {
     }
 }
 
-/// Runs one case and records instability as a failed check.
+/// Runs one case (`window`: warm-up and timed steps) and records instability as a failed check.
 fn run<const D: usize>(
-    study: &mut Study,
-    rows: &mut Vec<Timing>,
-    name: &str,
-    scene: &Scene,
-    threads: usize,
-    c: &Config,
-) -> Option<Timing> {
-    run_window::<D>(study, rows, name, scene, threads, (c.warmup, c.steps))
-}
-
-/// [`run`] with its own numbers of warm-up and timed steps.
-fn run_window<const D: usize>(
     study: &mut Study,
     rows: &mut Vec<Timing>,
     name: &str,
@@ -526,6 +514,7 @@ fn main() {
     let mut rows = Vec::new();
     let r = c.particle_radius;
     let two = *c.threads.iter().max().expect("validated: not empty");
+    let window = (c.warmup, c.steps);
 
     // Base scenes at every thread count.
     for &threads in &c.threads {
@@ -535,7 +524,7 @@ fn main() {
             "fluid_3d",
             &fluid_scene(r, 0.01),
             threads,
-            &c,
+            window,
         );
         run::<3>(
             &mut study,
@@ -543,7 +532,7 @@ fn main() {
             "seepage_3d",
             &seepage_scene(r, 5.0, 500.0, 0.01),
             threads,
-            &c,
+            window,
         );
         run::<3>(
             &mut study,
@@ -551,7 +540,7 @@ fn main() {
             "seepage_3d-water_only",
             &seepage_twin_scene(r),
             threads,
-            &c,
+            window,
         );
         run::<2>(
             &mut study,
@@ -559,7 +548,7 @@ fn main() {
             "sponge_2d",
             &sponge_scene(c.sponge_radius, true, true),
             threads,
-            &c,
+            window,
         );
     }
 
@@ -576,11 +565,11 @@ fn main() {
             let (p, radius) = paper_scene(name);
             let scene = p.scene(radius, 10.0, true);
             let case = format!("paper_{name}");
-            run_window::<3>(&mut study, &mut rows, &case, &scene, threads, paper_window);
+            run::<3>(&mut study, &mut rows, &case, &scene, threads, paper_window);
             if name == "climb" {
                 let twin = p.water_only(radius, 10.0);
                 let case = "paper_climb-water_only";
-                run_window::<3>(&mut study, &mut rows, case, &twin, threads, paper_window);
+                run::<3>(&mut study, &mut rows, case, &twin, threads, paper_window);
             }
         }
     }
@@ -592,14 +581,14 @@ fn main() {
         "fluid_3d-no_viscosity",
         &fluid_scene(r, 0.0),
         two,
-        &c,
+        window,
     );
     for (name, scene) in [
         ("seepage_3d-no_capillary", seepage_scene(r, 5.0, 0.0, 0.01)),
         ("seepage_3d-no_drag", seepage_scene(r, 0.0, 500.0, 0.01)),
         ("seepage_3d-no_viscosity", seepage_scene(r, 5.0, 500.0, 0.0)),
     ] {
-        run::<3>(&mut study, &mut rows, name, &scene, two, &c);
+        run::<3>(&mut study, &mut rows, name, &scene, two, window);
     }
     let fixed = run::<2>(
         &mut study,
@@ -607,7 +596,7 @@ fn main() {
         "sponge_2d-no_elasticity",
         &sponge_scene(c.sponge_radius, false, true),
         two,
-        &c,
+        window,
     );
     let incompressible = run::<2>(
         &mut study,
@@ -615,7 +604,7 @@ fn main() {
         "sponge_2d-incompressible",
         &sponge_scene(c.sponge_radius, true, false),
         two,
-        &c,
+        window,
     );
 
     // Cost growth with the particle count.
@@ -628,7 +617,7 @@ fn main() {
             &name,
             &seepage_scene(radius, 5.0, 500.0, 0.01),
             two,
-            &c,
+            window,
         ) {
             scaling.push(t);
         }
@@ -637,7 +626,7 @@ fn main() {
     for &k in &c.tiles {
         let name = format!("seepage_3d-tiles{k}");
         let scene = tiled_seepage_scene(c.tiling_radius, 5.0, 500.0, 0.01, k);
-        if let Some(t) = run::<3>(&mut study, &mut rows, &name, &scene, two, &c) {
+        if let Some(t) = run::<3>(&mut study, &mut rows, &name, &scene, two, window) {
             tiling.push(t);
         }
     }
@@ -646,9 +635,7 @@ fn main() {
         for &radius in &c.paper_scaling_radii {
             let name = format!("paper_climb-r{radius}");
             let scene = paper::climb().scene(radius, 10.0, true);
-            if let Some(t) =
-                run_window::<3>(&mut study, &mut rows, &name, &scene, two, paper_window)
-            {
+            if let Some(t) = run::<3>(&mut study, &mut rows, &name, &scene, two, paper_window) {
                 paper_scaling.push(t);
             }
         }

@@ -150,11 +150,11 @@ fn stays_at_rest<const D: usize>(r: Real, size: Real, time: Real) {
 // same analysis over the whole Brillouin zone (`tests/lattice_stability.rs`, at the sampling density, smallest
 // eigenvalue of the stiffness on density-keeping displacements in units of W(0)/Δx²): square −0.213, simple cubic
 // −0.426, body-centred cubic −0.337, face-centred cubic −0.041, all unstable; only the 2D hexagonal lattice is
-// stable (≥ 0), and it does not meet flat walls sampled on the square lattice without defects (scratch runs: it releases
-// more energy than the square start). Two things then keep released water moving: at water's viscosity the
+// stable (≥ 0), and it does not meet flat walls sampled on the square lattice without defects (a hexagonal start
+// releases more energy than the square one). Two things then keep released water moving: at water's viscosity the
 // rearrangement's energy takes hundreds of seconds to dissipate, and a pressure solve stopped at tolerance ε
-// leaves a velocity error of about ε L/Δt (the default 5e-4 gives 0.1-0.2 m/s in these boxes; in scratch runs also
-// with the Wendland C2 kernel, whose square lattice is stable, and from the hexagonal lattice).
+// leaves a velocity error of about ε L/Δt (the default 5e-4 gives 0.1-0.2 m/s in these boxes, also with the
+// Wendland C2 kernel, whose square lattice is stable, and from the hexagonal lattice).
 // So "at rest" here means what it does physically: the box first settles into its own packing (the scene's
 // `settle` phase at 1 Pa·s: 12 s in 2D, 40 s in 3D), and the solver runs at the tolerance the speed limit asks for
 // (1e-6, see `REST_TOLERANCE`). Measured on this scene: 2D largest speed over the window

@@ -10,7 +10,7 @@
 //! and its right-hand side. For pair forces that are equal and opposite and depend on `v_i − v_j`, `F` is
 //! symmetric negative semi-definite, so `M − Δt F` is symmetric positive definite and CG applies.
 
-use crate::math::{sum_deterministic, Matrix, Real, Vector, MIN_PARALLEL_LEN};
+use crate::math::{ms_since, sum_deterministic, Matrix, Real, Vector, MIN_PARALLEL_LEN};
 use rayon::prelude::*;
 use std::ops::Range;
 use std::time::Instant;
@@ -81,10 +81,6 @@ fn named(entries: &[(&'static str, Real)], name: &str) -> Real {
         .filter(|(n, _)| *n == name)
         .map(|(_, ms)| ms)
         .sum()
-}
-
-fn ms_since(t: Instant) -> Real {
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> Real {

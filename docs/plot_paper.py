@@ -4,7 +4,8 @@
 
 writes docs/paper_seep.png (absorbed fraction against Green-Ampt), docs/paper_float.png (submerged fraction
 against Archimedes with the measured pore water) and docs/paper_climb.png (wet and saturated fronts above the
-pools against the capillary model's Z* and (1 - beta) Z*). A scene whose CSV is missing is skipped.
+pools against the capillary model's equilibrium heights of S = 0.1 and S = 0.9, (1 - 0.1 beta) Z* and
+(1 - 0.9 beta) Z*). A scene whose CSV is missing is skipped.
 """
 import csv
 import json
@@ -57,8 +58,11 @@ def climb(rows, radius, png):
     z_star = 500.0 * 0.075 * h * h / (1000.0 * 9.81 * (2.0 * radius) ** 3)
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
     t = [r["time"] for r in rows]
-    ax.axhline(z_star, color="0.3", ls="--", label=f"Z* = {z_star:.3f} m")
-    ax.axhline(0.5 * z_star, color="0.3", ls=":", label="(1 - $\\beta$) Z*")
+    beta = 0.5
+    ax.axhline((1.0 - 0.1 * beta) * z_star, color="tab:blue", ls="--", lw=0.8,
+               label=f"model, S = 0.1: (1 - 0.1$\\beta$) Z* (Z* = {z_star:.3f} m)")
+    ax.axhline((1.0 - 0.9 * beta) * z_star, color="tab:red", ls="--", lw=0.8,
+               label="model, S = 0.9: (1 - 0.9$\\beta$) Z*")
     ax.plot(t, [r["wet_front"] - r["pool_level"] for r in rows], color="tab:blue", label="wet front (S > 0.1)")
     ax.plot(t, [r["saturated_front"] - r["pool_level"] for r in rows], color="tab:red",
             label="saturated front (S > 0.9)")

@@ -15,14 +15,18 @@
 //!   pore_fill_below`. Archimedes with the measured pore water accounted for: body and pore water float with
 //!   `V_sub/V = (m_s + ρ_f V_pore water)/(ρ_f V)`, checked over the last `float_window` seconds.
 //! - **Climb**: an elastic porous block (φ 0.6, α₀ 500, β_cap 0.5, μ_por 1) standing between two pools. `climb.csv`:
-//!   `time,wet_front,pool_level,saturated_front` (wet front: highest solid particle with S > 0.1; saturated front:
-//!   with S > 0.9; pool level: median top of the fluid columns over the pools, 2H from the block and the walls).
-//!   The final rise `wet_front − pool_level` is compared with the capillary model's `Z* = α₀ M₂/(d ρ g V_f)`.
+//!   `time,wet_front,pool_level,saturated_front,block_top` (wet front: highest solid particle with S > 0.1;
+//!   saturated front: with S > 0.9; pool level: median top of the fluid columns over the pools, 2H from the block
+//!   and the walls). Checks, on means over the last `climb_window` seconds: the wet front has levelled (its mean
+//!   rise above the pools moved at most 2r since the window before), and the rises of both fronts match the
+//!   capillary model's equilibrium, saturation falling linearly from 1 at `(1 − β) Z*` to 0 at
+//!   `Z* = α₀ M₂/(d ρ g V_f)` (capped by the block's top).
 //!
 //! Every case writes its scene as `<case>.scene.json` (run it with `porous run`) and also checks that no fluid
 //! mass is gained or lost and that the run stays stable. Quick (CI) sizes:
-//! r = 0.02 m for Climb and Seep (0.04 m for Seep's coarse run), 0.025 m for Float (its own radius), shortened end
-//! times; full sizes run Climb and Seep at the fork's r = 0.01 m (188 k and 226 k particles).
+//! r = 0.02 m for Seep (0.04 m for its coarse run), 0.025 m for Climb (to 1.6 s, long enough to level) and Float
+//! (its own radius), shortened end times; full sizes run Climb and Seep at the fork's r = 0.01 m (188 k and 226 k
+//! particles).
 
 use polars::prelude::Column;
 use porous_sph::analytic::GreenAmpt;
@@ -49,6 +53,9 @@ struct Config {
     climb_radius: Real,
     /// Simulated seconds of Climb.
     climb_end: Real,
+    /// Climb's checks average over this many final seconds; the fronts count as levelled when the mean wet-front
+    /// rise over it differs from that over the window before by at most 2r.
+    climb_window: Real,
     /// Particle radius of Float, m (the fork's own: 0.025).
     float_radius: Real,
     /// Simulated seconds of Float.
@@ -77,6 +84,7 @@ impl Default for Config {
             parts: PARTS.iter().map(|c| c.to_string()).collect(),
             climb_radius: 0.01,
             climb_end: 2.1,
+            climb_window: 0.3,
             float_radius: 0.025,
             float_end: 3.0,
             float_window: 0.5,
@@ -94,8 +102,8 @@ impl Default for Config {
 impl StudyConfig for Config {
     fn quick() -> Self {
         Self {
-            climb_radius: 0.02,
-            climb_end: 0.3,
+            climb_radius: 0.025,
+            climb_end: 1.6,
             float_end: 2.5,
             seep_radius: 0.02,
             seep_coarse_radius: Some(0.04),
@@ -109,6 +117,7 @@ impl StudyConfig for Config {
         require_positive(&[
             ("climb_radius", self.climb_radius),
             ("climb_end", self.climb_end),
+            ("climb_window", self.climb_window),
             ("float_radius", self.float_radius),
             ("float_end", self.float_end),
             ("float_window", self.float_window),
@@ -127,6 +136,12 @@ impl StudyConfig for Config {
                     "config field `{name}` must be in [0.004, 0.05] m (got {r})"
                 ));
             }
+        }
+        if 2.0 * self.climb_window >= self.climb_end {
+            return Err(format!(
+                "config field `climb_window` must be shorter than half of `climb_end` ({} s; got {})",
+                self.climb_end, self.climb_window
+            ));
         }
         if let Some(r) = self.seep_coarse_radius {
             if !(r.is_finite() && r > self.seep_radius && r <= 0.08) {
@@ -515,7 +530,8 @@ fn climb(study: &mut Study, c: &Config) {
                 && x.abs() < half_width[0] - 2.0 * h
                 && y.abs() < half_width[1] - 2.0 * h
         }));
-        vec![st.time, highest(0.1), level, highest(0.9)]
+        let top = s.position.iter().map(|x| x[2]).fold(Real::NAN, Real::max);
+        vec![st.time, highest(0.1), level, highest(0.9), top]
     });
     let Some(sim) = study.simulate::<D>(&case, &scene, &mut [&mut probe]) else {
         return;
@@ -523,31 +539,73 @@ fn climb(study: &mut Study, c: &Config) {
     write_series(
         study,
         "climb.csv",
-        &["time", "wet_front", "pool_level", "saturated_front"],
+        &[
+            "time",
+            "wet_front",
+            "pool_level",
+            "saturated_front",
+            "block_top",
+        ],
         &probe,
     );
-    let last = probe.rows.last().cloned().unwrap_or_default();
-    let rise =
-        last.get(1).copied().unwrap_or(Real::NAN) - last.get(2).copied().unwrap_or(Real::NAN);
     let h = 4.0 * r;
     let body = &scene.porous_bodies[0];
-    let predicted = body.adhesion * kernel_second_moment(D, h) / (RHO_F * G * (2.0 * r).powi(3));
+    let beta = body.adhesion_falloff;
+    let z_star = body.adhesion * kernel_second_moment(D, h) / (RHO_F * G * (2.0 * r).powi(3));
+    // Means over the last window and the one before it (the fronts are single particles, so one sample can jump
+    // by a spacing): the rises above the pools, and the room left below the block's top.
+    let end = probe.rows.last().map_or(Real::NAN, |row| row[0]);
+    let mean = |from: Real, to: Real, value: &dyn Fn(&[Real]) -> Real| {
+        let picked: Vec<Real> = probe
+            .rows
+            .iter()
+            .filter(|row| row[0] > from + 1e-9 && row[0] <= to + 1e-9)
+            .map(|row| value(row))
+            .collect();
+        picked.iter().sum::<Real>() / picked.len() as Real
+    };
+    let w = c.climb_window;
+    let wet = |row: &[Real]| row[1] - row[2];
+    let saturated = |row: &[Real]| row[3] - row[2];
+    let room = |row: &[Real]| row[4] - row[2];
+    let wet_rise = mean(end - w, end, &wet);
+    let earlier_rise = mean(end - 2.0 * w, end - w, &wet);
+    let saturated_rise = mean(end - w, end, &saturated);
+    let room = mean(end - w, end, &room);
+    // The model's equilibrium (MODEL.md, capillary rise): saturation 1 up to (1 − β) Z* above the pools, falling
+    // linearly to 0 at Z*, so saturation s is reached at (1 − s β) Z*; no particle sits above the block's top.
+    let expect = |s: Real| ((1.0 - s * beta) * z_star).min(room);
     println!(
-        "{STUDY}: {case}: at t = {:.2} s wet front {:.3} m, saturated front {:.3} m, pool level {:.3} m: rise {rise:.3} m \
-         (capillary model Z* = {predicted:.3} m, (1 − β) Z* = {:.3} m)",
-        last.first().copied().unwrap_or(Real::NAN),
-        last.get(1).copied().unwrap_or(Real::NAN),
-        last.get(3).copied().unwrap_or(Real::NAN),
-        last.get(2).copied().unwrap_or(Real::NAN),
-        (1.0 - body.adhesion_falloff) * predicted,
+        "{STUDY}: {case}: over the last {w} s of {end:.2} s the wet front rose {wet_rise:.3} m and the saturated front \
+         {saturated_rise:.3} m above the pools, {room:.3} m below the block top (capillary model Z* = {z_star:.3} m, \
+         (1 − β) Z* = {:.3} m)",
+        (1.0 - beta) * z_star,
     );
-    // The rise climbs towards Z* and may not pass it (the model's equilibrium); the wet front is a particle centre,
-    // so it is resolved to one spacing.
+    // Fronts and the pool level are particle centres, each resolved to a particle radius: tolerance 2r. The
+    // equilibrium checks mean something only once the fronts have stopped climbing, which the first row checks.
     study.check_at_most(
         &case,
-        "rise of the wet front above the pools (at most Z* + 2r)",
-        rise,
-        predicted + 2.0 * r,
+        &format!("mean wet-front rise, last {w} s minus the {w} s before (levelled: at most 2r)"),
+        (wet_rise - earlier_rise).abs(),
+        2.0 * r,
+        "m",
+    );
+    study.check_close(
+        &case,
+        &format!(
+            "mean rise of the wet front (S > 0.1), last {w} s: (1 - 0.1 beta) Z* or the block top"
+        ),
+        wet_rise,
+        expect(0.1),
+        2.0 * r,
+        "m",
+    );
+    study.check_close(
+        &case,
+        &format!("mean rise of the saturated front (S > 0.9), last {w} s: (1 - 0.9 beta) Z* or the block top"),
+        saturated_rise,
+        expect(0.9),
+        2.0 * r,
         "m",
     );
     check_mass(study, &case, probe.start_mass, &sim);

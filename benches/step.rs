@@ -3,12 +3,16 @@
 //! reference porous scene, capillary seepage into a dry porous block standing in water (about 30 000 particles of
 //! each phase, `capillary_seepage_3d_*`), with its pressure and coupled-CG iterations on their own.
 //!
+//! The paper's scenes (`scene::paper`: Climb and Seep at r = 0.02 m, 9 660 + 11 616 and 13 824 + 13 824 fluid +
+//! elastic solid particles; Float at its own 0.025 m) are timed after 130 steps, when the water is entering the
+//! bodies: the full step and the coupled CG with the elastic rows (`paper_<scene>_*`).
+//!
 //! Throughput is in particles (per step, or per solver iteration for the `*_10_iterations` benches: 10 × N
 //! particle-iterations). Run with `cargo bench --bench step`; `--threads`-like control comes from
 //! `RAYON_NUM_THREADS`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use porous_sph::scene::Scene;
+use porous_sph::scene::{paper, Scene};
 use porous_sph::solver::Simulation;
 use std::hint::black_box;
 
@@ -136,6 +140,36 @@ fn seepage_benches(c: &mut Criterion) {
     g.finish();
 }
 
+/// One of the paper's scenes at radius `r` after `warmup` steps.
+fn paper_scene(scene: paper::PaperScene, r: f64, warmup: usize) -> Simulation<3> {
+    let mut sim = Simulation::<3>::from_scene(&scene.scene(r, 10.0, true)).unwrap();
+    for _ in 0..warmup {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+fn paper_benches(c: &mut Criterion) {
+    for (name, scene, r) in [
+        ("climb", paper::climb(), 0.02),
+        ("seep", paper::seep(), 0.02),
+        ("float", paper::float(), 0.025),
+    ] {
+        let mut sim = paper_scene(scene, r, 130);
+        let n = (sim.fluid().len() + sim.solid().len()) as u64;
+        let mut g = c.benchmark_group(format!(
+            "paper_{name}_{}_{}",
+            sim.fluid().len(),
+            sim.solid().len()
+        ));
+        g.sample_size(10);
+        g.throughput(Throughput::Elements(n));
+        g.bench_function("full_step", |b| b.iter(|| black_box(sim.step().unwrap())));
+        iteration_benches(&mut g, &mut sim, n, "coupled_cg_elastic");
+        g.finish();
+    }
+}
+
 fn benches(c: &mut Criterion) {
     let mut sim = block();
     let n = sim.fluid().len() as u64;
@@ -154,5 +188,11 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(step, benches, porous_benches, seepage_benches);
+criterion_group!(
+    step,
+    benches,
+    porous_benches,
+    seepage_benches,
+    paper_benches
+);
 criterion_main!(step);

@@ -10,7 +10,7 @@
 //! - [`model`]: the physics (densities and saturation, porosity-aware IISPH pressure, implicit viscosity, drag and
 //!   capillary adhesion, the implicit operator of Eq. 23);
 //! - [`bodies`]: rigid and elastic porous bodies; [`kinematic`]: moving walls; [`sources`]: inflows and drains; [`solver`]: the time step; [`run`]: the loop
-//!   that feeds observers;
+//!   that feeds observers; [`interrupt`]: stop requests (SIGINT, SIGTERM, SIGHUP);
 //! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies;
 //!   [`analytic`]: the closed-form predictions they compare with.
 //!
@@ -28,6 +28,7 @@
 
 pub mod analytic;
 pub mod bodies;
+pub mod interrupt;
 pub mod kernel;
 pub mod kinematic;
 pub mod math;

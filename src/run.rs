@@ -1,8 +1,9 @@
 //! Drives a [`Simulation`] to an end time and hands each step to observers (recording, tables, progress bar,
 //! study probes). Observers only read; the solver never sees them.
 //!
-//! On every way out (end time, a stop request such as Ctrl-C, an unstable step, an observer's error) every
-//! observer is finished, so everything recorded up to that point is on disk.
+//! On every way out (end time, a stop request such as Ctrl-C or SIGTERM, an unstable step, an observer's error)
+//! every observer is finished, so everything recorded up to that point is on disk. Stop requests are seen between
+//! steps, in the settling phase as in the run.
 
 use crate::math::Real;
 use crate::solver::{SimError, Simulation, StepStats};
@@ -27,8 +28,10 @@ pub trait Observer<const D: usize> {
 pub enum Outcome {
     /// Reached the end time.
     Completed,
-    /// Stopped on request (Ctrl-C) after the given step.
+    /// Stopped on request (a stop flag was set) after the last step observed.
     Interrupted,
+    /// Stopped on request while settling, before t = 0: the observers saw no state.
+    InterruptedSettling,
 }
 
 /// Why a run failed.
@@ -42,15 +45,15 @@ pub enum RunError {
     Output(anyhow::Error),
 }
 
-/// Runs `sim` until `end_time` (or until `stop` is set), passing every step to `observers`. A scene's settling
-/// phase ([`Simulation::settle`]) runs first, before the observers see the initial state.
+/// Runs `sim` until `end_time` (or until one of the `stop` flags is set), passing every step to `observers`. A
+/// scene's settling phase ([`Simulation::settle_unless`]) runs first, before the observers see the initial state.
 ///
 /// Non-convergence of a solver is recorded in every step's statistics and warned about once on stderr.
 pub fn run<const D: usize>(
     sim: &mut Simulation<D>,
     end_time: Real,
     observers: &mut [&mut dyn Observer<D>],
-    stop: Option<&AtomicBool>,
+    stop: &[&AtomicBool],
 ) -> Result<Outcome, RunError> {
     let result = run_inner(sim, end_time, observers, stop);
     let mut finish_error = None;
@@ -70,9 +73,13 @@ fn run_inner<const D: usize>(
     sim: &mut Simulation<D>,
     end_time: Real,
     observers: &mut [&mut dyn Observer<D>],
-    stop: Option<&AtomicBool>,
+    stop: &[&AtomicBool],
 ) -> Result<Outcome, RunError> {
-    if let Some(s) = sim.settle()? {
+    let stopped = || stop.iter().any(|s| s.load(Ordering::Relaxed));
+    if let Some(s) = sim.settle_unless(stopped)? {
+        if !s.completed {
+            return Ok(Outcome::InterruptedSettling);
+        }
         let unit = if D == 2 { "J/m" } else { "J" };
         eprintln!(
             "settled the initial state for {} s at viscosity {} Pa·s ({} steps): largest speed {:.3e} m/s, kinetic energy {:.3e} {unit} (peak {:.3e} {unit}); the run starts at t = 0 from there",
@@ -85,7 +92,7 @@ fn run_inner<const D: usize>(
     let mut warned_pressure = false;
     let mut warned_cg = false;
     while !sim.reached(end_time) {
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if stopped() {
             return Ok(Outcome::Interrupted);
         }
         let stats = sim.step()?;

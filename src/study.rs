@@ -12,8 +12,11 @@
 //! Without these flags a sweep runs every case and writes the same per-case files as it goes.
 //!
 //! Exit codes: 0 all checks passed, 1 a check failed, 2 bad arguments or configuration, 3 a simulation became
-//! unstable (its outputs are flushed and the failure is in the report).
+//! unstable (its outputs are flushed and the failure is in the report), 130 stopped by SIGINT, SIGTERM or SIGHUP
+//! (the running case ends after its current step; tables, recording and the report of the checks made so far are
+//! written).
 
+use crate::interrupt::{StopRequest, EXIT_INTERRUPTED};
 use crate::math::Real;
 use crate::output::{read_csv, write_csv, Recorder, RrdTarget, TableWriter};
 use crate::run::{run, Observer, RunError};
@@ -122,6 +125,8 @@ pub struct StudyArgs {
 
 /// A study's configuration: full defaults via `Default`, CI defaults via [`StudyConfig::quick`].
 pub trait StudyConfig: Serialize + DeserializeOwned + Default {
+    /// Whether the study is a sweep ([`Study::sweep`]): only sweeps take `--list-cases`, `--case` and `--merge`.
+    const SWEEP: bool = false;
     /// The configuration of `--quick`.
     fn quick() -> Self;
     /// Checks values beyond what serde checks (ranges); the message names the field.
@@ -165,6 +170,9 @@ pub struct Study {
     runs: Vec<RunRecord>,
     /// Scene warnings already printed (each is printed once per study, at the first case that has it).
     warned: std::collections::HashSet<String>,
+    /// Set by SIGINT, SIGTERM or SIGHUP: the running case ends after its current step, the study writes what it
+    /// has and exits with [`EXIT_INTERRUPTED`].
+    stop: StopRequest,
 }
 
 /// One row of `runs.csv`: what a case's simulation cost (the study's own timing table).
@@ -235,6 +243,22 @@ impl Study {
     }
 
     fn setup<C: StudyConfig>(name: &str, args: StudyArgs) -> anyhow::Result<(Study, C)> {
+        if !C::SWEEP {
+            let given: Vec<&str> = [
+                ("--list-cases", args.list_cases),
+                ("--case", args.case.is_some()),
+                ("--merge", !args.merge.is_empty()),
+            ]
+            .into_iter()
+            .filter_map(|(flag, given)| given.then_some(flag))
+            .collect();
+            anyhow::ensure!(
+                given.is_empty(),
+                "{} only apply to sweep studies (tradeoff_study, stability_study); {name} runs its cases in one \
+                 process",
+                given.join(", ")
+            );
+        }
         let defaults = if args.quick { C::quick() } else { C::default() };
         let config = merge_config(defaults, args.config.as_deref()).map_err(anyhow::Error::msg)?;
         if args.print_config {
@@ -265,6 +289,7 @@ impl Study {
         };
         let recorder = Recorder::new(name, &target)?;
         let tables = TableWriter::create(&out_dir, None)?;
+        let stop = StopRequest::on_signals(name).context("installing the signal handler")?;
         Ok((
             Study {
                 name: name.to_string(),
@@ -276,6 +301,7 @@ impl Study {
                 unstable: false,
                 runs: Vec::new(),
                 warned: Default::default(),
+                stop,
             },
             config,
         ))
@@ -525,7 +551,9 @@ impl Study {
             }
             all.push(&mut self.tables);
             all.push(&mut self.recorder);
-            run(&mut sim, scene.end_time, &mut all, stop)
+            let mut flags = vec![self.stop.flag()];
+            flags.extend(stop);
+            run(&mut sim, scene.end_time, &mut all, &flags)
         };
         let wall_s = started.elapsed().as_secs_f64();
         println!(
@@ -544,6 +572,7 @@ impl Study {
             stable: result.is_ok(),
         });
         self.write_runs();
+        self.exit_if_interrupted();
         match result {
             Ok(_) => Ok(sim),
             Err(RunError::Unstable(e)) => Err(e.to_string()),
@@ -605,8 +634,33 @@ impl Study {
         &self.checks
     }
 
+    /// The study's stop request (set by SIGINT, SIGTERM or SIGHUP), for loops that step a simulation themselves.
+    pub fn stop_request(&self) -> &StopRequest {
+        &self.stop
+    }
+
+    /// If a stop was requested: writes `report.csv` with the checks so far, closes the outputs and exits with
+    /// [`EXIT_INTERRUPTED`]. Called after every case; loops that step a simulation themselves call it when they
+    /// see [`stop_request`](Self::stop_request) set.
+    pub fn exit_if_interrupted(&mut self) {
+        if !self.stop.is_requested() {
+            return;
+        }
+        eprintln!(
+            "{}: stopped on request after {} case(s); the report holds the {} check(s) made so far",
+            self.name,
+            self.runs.len(),
+            self.checks.len()
+        );
+        if let Err(e) = self.write_report() {
+            eprintln!("{}: writing outputs failed: {e:#}", self.name);
+        }
+        std::process::exit(i32::from(EXIT_INTERRUPTED));
+    }
+
     /// Writes `report.csv`, prints the checks, closes the outputs and exits (0 iff every check passed).
     pub fn finish(mut self) -> ! {
+        self.exit_if_interrupted();
         let code = match self.write_report() {
             Ok(all_passed) => {
                 if self.unstable {

@@ -31,6 +31,7 @@
 //! closing and some with incompressible ones — and every run stays stable.
 
 use polars::prelude::Column;
+use porous_sph::interrupt::StopRequest;
 use porous_sph::math::Real;
 use porous_sph::scene::paper;
 use porous_sph::scene::Scene;
@@ -346,13 +347,14 @@ fn process_cpu_ms() -> Option<Real> {
 }
 
 /// Runs `scene` on `threads` threads: `warmup` steps, then `steps` timed ones. `Err` with the reason if it goes
-/// unstable.
+/// unstable; `Ok(None)` if `stop` was requested first.
 fn measure<const D: usize>(
     name: &str,
     scene: &Scene,
     threads: usize,
     (warmup, steps): (usize, usize),
-) -> Result<Timing, String> {
+    stop: &StopRequest,
+) -> Result<Option<Timing>, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -360,6 +362,9 @@ fn measure<const D: usize>(
     pool.install(|| {
         let mut sim = Simulation::<D>::from_scene(scene).map_err(|e| e.to_string())?;
         for _ in 0..warmup {
+            if stop.is_requested() {
+                return Ok(None);
+            }
             sim.step().map_err(|e| e.to_string())?;
         }
         let mut t = Timing {
@@ -371,6 +376,9 @@ fn measure<const D: usize>(
         let (mut fluid, mut solid) = (0, 0);
         let cpu_start = process_cpu_ms();
         for _ in 0..steps {
+            if stop.is_requested() {
+                return Ok(None);
+            }
             let s: StepStats = sim.step().map_err(|e| e.to_string())?;
             t.ms_per_step += s.timing.total_ms;
             t.neighbors_ms += s.timing.neighbors_ms;
@@ -430,7 +438,7 @@ fn measure<const D: usize>(
         }
         t.fluid = fluid / steps;
         t.solid = solid / steps;
-        Ok(t)
+        Ok(Some(t))
     })
 }
 
@@ -460,8 +468,13 @@ fn run<const D: usize>(
     threads: usize,
     window: (usize, usize),
 ) -> Option<Timing> {
-    match measure::<D>(name, scene, threads, window) {
-        Ok(t) => {
+    let measured = measure::<D>(name, scene, threads, window, study.stop_request());
+    if let Ok(None) = measured {
+        study.exit_if_interrupted();
+    }
+    match measured {
+        Ok(None) => None,
+        Ok(Some(t)) => {
             println!(
                 "{STUDY}: {name:<28} {threads} thread(s): {:>6} fluid + {:>6} solid, {:8.2} ms/step ({:8.2} ms CPU), \
                  {:7.0} ns per particle-step, {:.2} pressure and {:.2} CG iterations",

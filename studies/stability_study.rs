@@ -152,6 +152,8 @@ impl Default for Config {
 }
 
 impl StudyConfig for Config {
+    const SWEEP: bool = true;
+
     fn quick() -> Self {
         Self {
             time_steps: vec![0.001, 0.002],

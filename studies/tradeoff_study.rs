@@ -102,6 +102,8 @@ impl Default for Config {
 }
 
 impl StudyConfig for Config {
+    const SWEEP: bool = true;
+
     /// Short, coarse runs (about three minutes in all on two cores).
     fn quick() -> Self {
         Self {

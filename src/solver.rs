@@ -204,6 +204,8 @@ pub struct SettleReport {
     pub kinetic_energy: Real,
     /// Largest kinetic energy during the phase (what the rearrangement released).
     pub peak_kinetic_energy: Real,
+    /// False if a stop request ended the phase early (the clock is then left at the settling time reached).
+    pub completed: bool,
 }
 
 /// A porous body's fixed properties.
@@ -417,6 +419,7 @@ impl<const D: usize> Simulation<D> {
 
         // Porous solids: sampled on the fluid lattice with volumes V_f (Σ_l V_l W_kl = 1 inside a body).
         let solid_sample = scene::sample_solids::<D>(scene);
+        scene::overlapping_bodies(&solid_sample.position, &solid_sample.body, r)?;
         let v_s = v_f;
         let mut bodies: Vec<Body> = scene
             .porous_bodies
@@ -611,7 +614,10 @@ impl<const D: usize> Simulation<D> {
             bulk_density: Vec::new(),
             pore_packing: density::PorePacking::new(&kernel, r),
             sources: Sources::new(scene, mass),
-            scene_warnings: scene::fluid_block_gaps(scene),
+            scene_warnings: scene::fluid_block_gaps(scene)
+                .into_iter()
+                .chain(scene::unsupported(scene))
+                .collect(),
             next_fluid_id: sample.position.len() as u32,
             time: 0.0,
             step: 0,
@@ -1538,14 +1544,28 @@ impl<const D: usize> Simulation<D> {
     /// clock and the step count to zero. Everything else carries over (positions, velocities, pressures as warm
     /// starts). Run by [`crate::run::run`] before the observers start; `Ok(None)` when there is nothing to settle.
     pub fn settle(&mut self) -> Result<Option<SettleReport>, SimError> {
+        self.settle_unless(|| false)
+    }
+
+    /// [`settle`](Self::settle) that checks `stop` before every step and ends the phase early when it says so
+    /// (the report's `completed` is then false).
+    pub fn settle_unless(
+        &mut self,
+        stop: impl Fn() -> bool,
+    ) -> Result<Option<SettleReport>, SimError> {
         let Some(settle) = self.settings.settle.take() else {
             return Ok(None);
         };
         let viscosity = std::mem::replace(&mut self.settings.viscosity, settle.viscosity);
         let mut peak: Real = 0.0;
         let mut last = None;
+        let mut completed = true;
         let result = loop {
             if self.reached(settle.time) {
+                break Ok(());
+            }
+            if stop() {
+                completed = false;
                 break Ok(());
             }
             match self.step() {
@@ -1568,9 +1588,12 @@ impl<const D: usize> Simulation<D> {
             max_speed: last.as_ref().map_or(0.0, |s| s.max_speed),
             kinetic_energy: last.as_ref().map_or(0.0, |s| s.kinetic_energy),
             peak_kinetic_energy: peak,
+            completed,
         };
-        self.time = 0.0;
-        self.step = 0;
+        if completed {
+            self.time = 0.0;
+            self.step = 0;
+        }
         Ok(Some(report))
     }
 
@@ -1657,6 +1680,7 @@ impl<const D: usize> Simulation<D> {
         let max_speed = max_deterministic(v.len(), |i| v[i].norm())
             .max(max_deterministic(sv.len(), |k| sv[k].norm()));
         self.check_stability(max_speed)?;
+        self.check_finite(kinetic_energy, &pressure, velocity.as_ref())?;
         let t5 = Instant::now();
         let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
         Ok(StepStats {
@@ -1692,6 +1716,93 @@ impl<const D: usize> Simulation<D> {
                 total_ms: ms(t0, t5),
             },
         })
+    }
+
+    /// Ends the run on the first NaN or infinity in a particle field or a solver residual (the speed check does
+    /// not see NaN: `max` skips it). Each field's sum is one cheap pass; only when a sum is not finite is the first
+    /// offending particle searched for, to name it.
+    fn check_finite(
+        &self,
+        kinetic_energy: Real,
+        pressure: &pressure::PressureStats,
+        velocity: Option<&implicit::CgStats>,
+    ) -> Result<(), SimError> {
+        let (f, s) = (&self.fluid, &self.solid);
+        let vector_ok = |x: &Vector<D>| x.iter().all(|c| c.is_finite());
+        // (quantity, whether it is a fluid field, particle count, whether particle i's value is finite)
+        type Field<'a> = (&'static str, bool, usize, &'a dyn Fn(usize) -> bool);
+        let fields: [Field; 8] = [
+            ("fluid position", true, f.len(), &|i| {
+                vector_ok(&f.position[i])
+            }),
+            ("fluid velocity", true, f.len(), &|i| {
+                vector_ok(&f.velocity[i])
+            }),
+            ("fluid density", true, f.len(), &|i| {
+                f.density[i].is_finite()
+            }),
+            ("fluid pressure", true, f.len(), &|i| {
+                f.pressure[i].is_finite()
+            }),
+            ("solid position", false, s.len(), &|k| {
+                vector_ok(&s.position[k])
+            }),
+            ("solid velocity", false, s.len(), &|k| {
+                vector_ok(&s.velocity[k])
+            }),
+            ("solid saturation", false, s.len(), &|k| {
+                s.saturation[k].is_finite()
+            }),
+            ("skeleton pressure", false, s.len(), &|k| {
+                s.pressure[k].is_finite()
+            }),
+        ];
+        let cheap = kinetic_energy.is_finite()
+            && sum_deterministic(f.len(), |i| f.density[i] + f.pressure[i]).is_finite()
+            && sum_deterministic(s.len(), |k| {
+                s.position[k].sum() + s.saturation[k] + s.pressure[k]
+            })
+            .is_finite()
+            && sum_deterministic(f.len(), |i| f.position[i].sum()).is_finite();
+        if !cheap {
+            for (what, fluid, n, ok) in fields {
+                if let Some(i) = (0..n).find(|&i| !ok(i)) {
+                    let (id, x) = if fluid {
+                        (f.id[i], f.position[i])
+                    } else {
+                        (s.id[i], s.position[i])
+                    };
+                    return Err(SimError::Unstable {
+                        step: self.step,
+                        time: self.time,
+                        reason: format!("non-finite {what} (NaN or infinity)"),
+                        id,
+                        position: x.iter().copied().collect(),
+                    });
+                }
+            }
+        }
+        let residuals = [
+            ("pressure solve's density error", pressure.density_error_avg),
+            (
+                "pressure solve's wall density error",
+                pressure.wall_error_avg,
+            ),
+            (
+                "implicit velocity solve's residual",
+                velocity.map_or(0.0, |c| c.residual),
+            ),
+        ];
+        if let Some((what, value)) = residuals.into_iter().find(|(_, r)| !r.is_finite()) {
+            return Err(SimError::Unstable {
+                step: self.step,
+                time: self.time,
+                reason: format!("non-finite {what} ({value})"),
+                id: f.id.first().or(s.id.first()).copied().unwrap_or(0),
+                position: Vec::new(),
+            });
+        }
+        Ok(())
     }
 
     fn check_stability(&self, max_speed: Real) -> Result<(), SimError> {
@@ -1813,4 +1924,34 @@ fn elastic_bodies<const D: usize>(
         e.set_hourglass(hourglass);
         e
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+
+    const SCENE: &str = r#"{"dim":2,"particle_radius":0.02,"end_time":0.1,
+        "fluid_blocks":[{"min":[0,0],"max":[0.2,0.2]}],
+        "boundaries":[{"tank":{"min":[0,0],"max":[0.4,0.4],"open_top":true}}]}"#;
+
+    fn poisoned(poison: impl Fn(&mut Simulation<2>)) -> String {
+        let mut sim = Simulation::<2>::from_scene(&Scene::from_json(SCENE).unwrap()).unwrap();
+        sim.step().unwrap();
+        poison(&mut sim);
+        match sim.step() {
+            Ok(s) => panic!("a NaN went unnoticed: kinetic energy {}", s.kinetic_energy),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn a_nan_anywhere_ends_the_step_with_the_quantity_named() {
+        let message = poisoned(|sim| sim.fluid.velocity[5].x = Real::NAN);
+        assert!(message.contains("non-finite"), "{message}");
+        let message = poisoned(|sim| sim.fluid.mass[7] = Real::NAN);
+        assert!(message.contains("non-finite fluid"), "{message}");
+        let message = poisoned(|sim| sim.fluid.position[2].y = Real::INFINITY);
+        assert!(message.contains("non-finite"), "{message}");
+    }
 }

@@ -123,6 +123,9 @@ fn malformed_scenes_are_rejected_with_exit_code_2() {
         ),
         ("negative_end_time", variant("\"end_time\": 0.01", "\"end_time\": -1"), "end_time"),
         ("zero_rest_density", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"fluid\": {\"rest_density\": 0},"), "fluid.rest_density"),
+        ("huge_rest_density", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"fluid\": {\"rest_density\": 1e308},"), "fluid.rest_density"),
+        ("tiny_rest_density", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"fluid\": {\"rest_density\": 1e-300},"), "fluid.rest_density"),
+        ("huge_gravity", variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"gravity\": [0, -1e300],"), "gravity"),
         (
             "min_above_max_iterations",
             variant("\"end_time\": 0.01,", "\"end_time\": 0.01, \"pressure_solver\": {\"min_iterations\": 50, \"max_iterations\": 10},"),
@@ -190,6 +193,16 @@ fn malformed_porous_bodies_are_rejected_with_exit_code_2() {
             "solid_density_zero",
             body("").replace("900", "0"),
             "porous_bodies[0].solid_density",
+        ),
+        (
+            "solid_density_huge",
+            body("").replace("900", "1e200"),
+            "porous_bodies[0].solid_density",
+        ),
+        (
+            "permeability_huge",
+            body(", \"permeability\": 1e3"),
+            "porous_bodies[0].permeability",
         ),
         (
             "negative_drag",
@@ -572,4 +585,106 @@ fn an_unstable_run_exits_with_code_3_and_keeps_its_outputs() {
         let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 0, "{f} missing or empty after an unstable run");
     }
+}
+
+#[test]
+fn geometry_that_cannot_be_meant_is_an_error_or_a_warning() {
+    let good_box = r#"{"shape": {"box": {"min": [0.2, 0.0], "max": [0.4, 0.1]}}, "porosity": 0.5, "solid_density": 900}"#;
+    let cases: Vec<(&str, String, &str)> = vec![
+        (
+            "overlapping_fluid_blocks",
+            variant(
+                "[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}]",
+                "[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}, {\"min\": [0.1, 0.1], \"max\": [0.3, 0.3]}]",
+            ),
+            "`fluid_blocks[1]`: overlaps fluid_blocks[0]",
+        ),
+        (
+            "overlapping_porous_bodies",
+            with_fields(&format!(
+                "\"porous_bodies\": [{good_box}, {}]",
+                good_box.replace("[0.2, 0.0]", "[0.3, 0.0]").replace("[0.4, 0.1]", "[0.38, 0.1]")
+            )),
+            "`porous_bodies[1]`: overlaps porous_bodies[0]",
+        ),
+    ];
+    expect_all_rejected(&cases);
+    // Blocks and bodies that only meet at a face are fine.
+    expect_accepted(
+        "touching_fluid_blocks",
+        &variant(
+            "[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}]",
+            "[{\"min\": [0.0, 0.0], \"max\": [0.2, 0.2]}, {\"min\": [0.2, 0.0], \"max\": [0.3, 0.2]}]",
+        ),
+    );
+    expect_accepted(
+        "touching_porous_bodies",
+        &with_fields(&format!(
+            "\"porous_bodies\": [{good_box}, {}]",
+            good_box
+                .replace("[0.2, 0.0]", "[0.2, 0.1]")
+                .replace("[0.4, 0.1]", "[0.4, 0.2]")
+        )),
+    );
+    // Water with no container: accepted with a warning naming the block.
+    let path = scene_file(
+        "no_container",
+        &variant(
+            "\"boundaries\": [{\"tank\": {\"min\": [0.0, 0.0], \"max\": [0.4, 0.4], \"open_top\": true}}]",
+            "\"boundaries\": []",
+        ),
+    );
+    let (code, msg) = porous(&["check", path.to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(
+        msg.contains("warning: fluid_blocks[0]: nothing is under it"),
+        "{msg}"
+    );
+    let (code, msg) = porous(&["check", scene_file("in_tank", GOOD).to_str().unwrap()]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(!msg.contains("nothing is under it"), "{msg}");
+}
+
+#[test]
+fn a_scene_too_large_for_memory_is_refused_before_allocating() {
+    // 0.8 m³ of water at r = 1.35 mm: about 4e7 particles, below the particle cap.
+    let big = r#"{"dim": 3, "particle_radius": 0.00135, "end_time": 0.01,
+      "fluid_blocks": [{"min": [0, 0, 0], "max": [1.0, 1.0, 0.8]}],
+      "boundaries": [{"tank": {"min": [0, 0, 0], "max": [1.0, 1.0, 1.0], "open_top": true}}]}"#;
+    let path = scene_file("forty_million", big);
+    let p = path.to_str().unwrap();
+    let out = path.with_extension("out");
+    for args in [
+        vec!["check", p, "--max-memory", "4G"],
+        vec![
+            "run",
+            p,
+            "--no-rrd",
+            "--out",
+            out.to_str().unwrap(),
+            "--max-memory",
+            "4G",
+        ],
+    ] {
+        let (code, msg) = porous(&args);
+        assert_eq!(code, 2, "{args:?}: {msg}");
+        assert!(
+            !msg.contains("panicked") && !msg.contains("memory allocation"),
+            "{msg}"
+        );
+        assert!(msg.contains("more than 4.00 GiB (--max-memory)"), "{msg}");
+        assert!(msg.contains("particle_radius"), "{msg}");
+    }
+    let (code, msg) = porous(&["check", p, "--max-memory", "a lot"]);
+    assert_eq!(code, 2, "{msg}");
+    assert!(msg.contains("--max-memory"), "{msg}");
+    // The good scene fits in 4 GiB.
+    let (code, msg) = porous(&[
+        "check",
+        scene_file("small", GOOD).to_str().unwrap(),
+        "--max-memory",
+        "4G",
+    ]);
+    assert_eq!(code, 0, "{msg}");
+    assert!(msg.contains("memory estimate"), "{msg}");
 }

@@ -1,22 +1,22 @@
 //! `porous`: run or check a scene.
 //!
 //! ```text
-//! porous run SCENE.json [--out DIR] [--until SECONDS] [--no-rrd] [--connect [ADDR]] [--threads N]
-//! porous check SCENE.json
+//! porous run SCENE.json [--out DIR] [--until SECONDS] [--no-rrd] [--connect [ADDR]] [--threads N] [--max-memory SIZE]
+//! porous check SCENE.json [--max-memory SIZE]
 //! ```
-//! Exit codes: 0 ok, 1 output error, 2 bad input, 3 the simulation became unstable (outputs flushed).
+//! Exit codes: 0 ok, 1 output error, 2 bad input, 3 the simulation became unstable (outputs flushed), 130 stopped
+//! by SIGINT, SIGTERM or SIGHUP (outputs flushed).
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use porous_sph::interrupt::{StopRequest, EXIT_INTERRUPTED};
 use porous_sph::model::elasticity::DEFAULT_HOURGLASS_CONTROL;
 use porous_sph::output::{Recorder, RrdTarget, TableWriter};
 use porous_sph::run::{run, Observer, Outcome, RunError};
-use porous_sph::scene::Scene;
+use porous_sph::scene::{available_memory, parse_memory, peak_resident_memory, Footprint, Scene};
 use porous_sph::solver::{Simulation, StepStats};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Parser)]
@@ -51,11 +51,17 @@ enum Command {
         /// Number of threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Refuse a scene whose estimated memory exceeds this (e.g. 8G; default: the machine's available memory).
+        #[arg(long, value_name = "SIZE")]
+        max_memory: Option<String>,
     },
     /// Validate a scene and print a summary.
     Check {
         /// The scene file (JSON).
         scene: PathBuf,
+        /// Refuse a scene whose estimated memory exceeds this (e.g. 8G; default: the machine's available memory).
+        #[arg(long, value_name = "SIZE")]
+        max_memory: Option<String>,
     },
 }
 
@@ -66,7 +72,7 @@ const EXIT_UNSTABLE: u8 = 3;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Check { scene } => check(&scene),
+        Command::Check { scene, max_memory } => check(&scene, max_memory.as_deref()),
         Command::Run {
             scene,
             out,
@@ -74,6 +80,7 @@ fn main() -> ExitCode {
             no_rrd,
             connect,
             threads,
+            max_memory,
         } => {
             if let Some(n) = threads {
                 if n == 0 {
@@ -98,6 +105,13 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_BAD_INPUT);
                 }
             };
+            let footprint = match memory_guard(&parsed, max_memory.as_deref()) {
+                Ok(f) => f,
+                Err(e) => {
+                    eprintln!("error: {}: {e}", scene.display());
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+            };
             let stem = scene
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -109,15 +123,64 @@ fn main() -> ExitCode {
                 (false, None) => RrdTarget::File(out.join(format!("{stem}.rrd"))),
             };
             let end = until.unwrap_or(parsed.end_time);
-            match parsed.dim {
+            let code = match parsed.dim {
                 2 => run_scene::<2>(&parsed, &out, target, end, &stem),
                 _ => run_scene::<3>(&parsed, &out, target, end, &stem),
+            };
+            if let Some(peak) = peak_resident_memory() {
+                const MIB: f64 = 1024.0 * 1024.0;
+                println!(
+                    "porous: peak memory {:.1} MiB (estimated {:.1} MiB)",
+                    peak / MIB,
+                    footprint.bytes(parsed.dim) / MIB
+                );
             }
+            code
         }
     }
 }
 
-fn check(path: &std::path::Path) -> ExitCode {
+/// The scene's estimated memory ([`Footprint`]), printed, and refused if above `--max-memory` or, without it, the
+/// machine's available memory.
+fn memory_guard(scene: &Scene, max_memory: Option<&str>) -> Result<Footprint, String> {
+    const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+    let footprint = Footprint::of(scene);
+    let need = footprint.bytes(scene.dim);
+    let (limit, source) = match max_memory {
+        Some(text) => (
+            parse_memory(text).map_err(|e| format!("--max-memory: {e}"))?,
+            "--max-memory",
+        ),
+        None => match available_memory() {
+            Some(bytes) => (bytes, "the machine's available memory (MemAvailable)"),
+            None => (f64::INFINITY, "no limit known"),
+        },
+    };
+    println!(
+        "porous: memory estimate {:.2} GiB for about {:.3e} particles ({:.3e} fluid, {:.3e} solid, {:.3e} elastic, \
+         {:.3e} boundary); limit {:.2} GiB ({source})",
+        need / GIB,
+        footprint.particles(),
+        footprint.fluid,
+        footprint.solid,
+        footprint.elastic,
+        footprint.boundary,
+        limit / GIB,
+    );
+    if need > limit {
+        return Err(format!(
+            "the scene needs about {:.2} GiB ({:.3e} particles at `particle_radius` {} m), more than {:.2} GiB ({source}); \
+             use a larger particle_radius, a smaller scene or a larger --max-memory",
+            need / GIB,
+            footprint.particles(),
+            scene.particle_radius,
+            limit / GIB
+        ));
+    }
+    Ok(footprint)
+}
+
+fn check(path: &std::path::Path, max_memory: Option<&str>) -> ExitCode {
     let scene = match Scene::from_file(path) {
         Ok(s) => s,
         Err(e) => {
@@ -125,6 +188,10 @@ fn check(path: &std::path::Path) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    if let Err(e) = memory_guard(&scene, max_memory) {
+        eprintln!("error: {}: {e}", path.display());
+        return ExitCode::from(EXIT_BAD_INPUT);
+    }
     fn summary<const D: usize>(scene: &Scene) -> Result<(), porous_sph::scene::SceneError> {
         let sim = Simulation::<D>::from_scene(scene)?;
         println!(
@@ -172,7 +239,7 @@ fn check(path: &std::path::Path) -> ExitCode {
             );
         }
         println!(
-            "  memory estimate:    {:.1} MiB",
+            "  particle data:      {:.1} MiB (fields and neighbour lists after set-up)",
             sim.memory_bytes() as f64 / (1024.0 * 1024.0)
         );
         println!("  lattice:            {:?}", scene.lattice);
@@ -259,12 +326,13 @@ fn run_scene<const D: usize>(
             return ExitCode::from(EXIT_OUTPUT);
         }
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second Ctrl-C while stopping is left to the default handler's successor: we only set the flag.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed));
-    }
+    let stop = match StopRequest::on_signals("porous") {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: cannot install the signal handler: {e}");
+            return ExitCode::from(EXIT_OUTPUT);
+        }
+    };
     let bar = ProgressBar::new((end * 1e3).ceil() as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -297,7 +365,7 @@ fn run_scene<const D: usize>(
         &mut sim,
         end,
         &mut [&mut progress, &mut tables, &mut rec],
-        Some(&stop),
+        &[stop.flag()],
     );
     let closed = tables.close().and(rec.close());
     let code = match outcome {
@@ -315,7 +383,16 @@ fn run_scene<const D: usize>(
                 sim.time(),
                 sim.step_count()
             );
-            ExitCode::SUCCESS
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
+        Ok(Outcome::InterruptedSettling) => {
+            println!(
+                "porous: interrupted while settling the initial state ({:.4} s of it, step {}), before t = 0: \
+                 no state recorded; outputs closed",
+                sim.time(),
+                sim.step_count()
+            );
+            ExitCode::from(EXIT_INTERRUPTED)
         }
         Err(RunError::Unstable(e)) => {
             eprintln!(

@@ -13,10 +13,14 @@
 //! assert_eq!(scene.dim, 2);
 //! ```
 
+mod footprint;
 pub mod paper;
+mod placement;
 mod sampling;
 mod validate;
 
+pub use footprint::{available_memory, parse_memory, peak_resident_memory, Footprint, BASE_BYTES};
+pub use placement::{overlapping_bodies, unsupported};
 pub use sampling::{
     fluid_block_gaps, fluid_volume, hexagonal_sites, hexagonal_spacing, lattice_count,
     lattice_volume, pore_lattice_sum, sample_boundaries, sample_fluid, sample_solids, wall_offset,
@@ -645,6 +649,7 @@ impl Scene {
 
     /// Checks every value against its allowed range.
     pub fn validate(&self) -> Result<(), SceneError> {
-        validate::validate(self)
+        validate::validate(self)?;
+        placement::overlapping_fluid_blocks(self)
     }
 }

@@ -273,6 +273,14 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
     in_range("end_time", s.end_time, 0.0, 1e6, "at most 1e6 s")?;
     if let Some(g) = &s.gravity {
         vector("gravity", g, dim)?;
+        let magnitude = g.iter().map(|c| c * c).sum::<Real>().sqrt();
+        in_range(
+            "gravity",
+            magnitude,
+            0.0,
+            1e3,
+            "a vector of magnitude at most 1e3 m/s² (about 100 g)",
+        )?;
     }
     if let Some(settle) = &s.settle {
         settle_phase(s, settle)?;
@@ -303,7 +311,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             )?;
         }
     }
-    positive("fluid.rest_density", s.fluid.rest_density)?;
+    in_range(
+        "fluid.rest_density",
+        s.fluid.rest_density,
+        1.0,
+        1e5,
+        "in [1, 1e5] kg/m³ (liquids lie between about 600 and 13 600)",
+    )?;
     in_range(
         "fluid.viscosity",
         s.fluid.viscosity,
@@ -470,7 +484,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
                 format!("must be in [0, 1) (got {})", b.porosity),
             ));
         }
-        positive(&format!("{field}.solid_density"), b.solid_density)?;
+        in_range(
+            &format!("{field}.solid_density"),
+            b.solid_density,
+            1.0,
+            1e5,
+            "in [1, 1e5] kg/m³ (the skeleton material's own density; solids lie below about 23 000)",
+        )?;
         in_range(
             &format!("{field}.drag"),
             b.drag,
@@ -493,7 +513,13 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
             "in [0, 1]",
         )?;
         if let Some(k) = b.permeability {
-            positive(&format!("{field}.permeability"), k)?;
+            in_range(
+                &format!("{field}.permeability"),
+                k,
+                1e-20,
+                1.0,
+                "in [1e-20, 1] m² (clay about 1e-18, gravel about 1e-7)",
+            )?;
             if b.drag != 0.0 {
                 return Err(SceneError::invalid(
                     format!("{field}.permeability"),

@@ -314,16 +314,18 @@ pub struct VerletLists<const D: usize> {
 pub const SKIN: Real = 0.1;
 
 impl<const D: usize> VerletLists<D> {
-    /// The exact lists of `queries` among `data` within `radius`, with kernel caches; `same_set` as in
+    /// The exact lists of `queries` among `data` within `radius`, with kernel caches, written into `out` (reusing
+    /// its buffers: once they are large enough, a step between two searches allocates nothing); `same_set` as in
     /// [`NeighborList::build`]. Searches again (building its own grid of `data`) only when needed.
-    pub fn update(
+    pub fn update_into(
         &mut self,
         queries: &[Vector<D>],
         data: &[Vector<D>],
         radius: Real,
         same_set: bool,
         kernel: &CubicSpline<D>,
-    ) -> NeighborList<D> {
+        out: &mut NeighborList<D>,
+    ) {
         let largest = |now: &[Vector<D>], then: &[Vector<D>]| {
             now.par_iter()
                 .zip(then.par_iter())
@@ -358,7 +360,8 @@ impl<const D: usize> VerletLists<D> {
             }
             self.searches += 1;
         }
-        self.candidates.filtered(queries, data, radius, kernel)
+        self.candidates
+            .filter_into(queries, data, radius, kernel, out);
     }
 
     /// Number of spatial searches so far.
@@ -441,59 +444,74 @@ impl<const D: usize> NeighborList<D> {
 
     /// The pairs of this list closer than `radius` at positions `queries`, `data`, in this list's order, with
     /// `W` and `∇W` cached (what [`build`](Self::build) and [`cache_kernel`](Self::cache_kernel) would give, up to
-    /// the order of each point's neighbours).
-    pub fn filtered(
+    /// the order of each point's neighbours), written into `out` and reusing its buffers. Two parallel passes: the
+    /// first counts each point's pairs (distances only), the second writes the pairs and their kernel values
+    /// straight into their final slots, so nothing is copied and, once `out` is large enough, nothing allocated.
+    pub fn filter_into(
         &self,
         queries: &[Vector<D>],
         data: &[Vector<D>],
         radius: Real,
         kernel: &CubicSpline<D>,
-    ) -> Self {
+        out: &mut Self,
+    ) {
         let r2 = radius * radius;
-        type Chunk<const D: usize> = (Vec<u32>, Vec<u32>, Vec<PairReal>, Vec<[PairReal; D]>);
-        let chunks: Vec<Chunk<D>> = queries
-            .par_chunks(QUERY_CHUNK)
+        let n = queries.len();
+        out.offsets.resize(n + 1, 0);
+        out.offsets[0] = 0;
+        out.offsets[1..]
+            .par_chunks_mut(QUERY_CHUNK)
             .enumerate()
-            .map(|(c, chunk)| {
-                let first = c * QUERY_CHUNK;
-                let pairs = (self.offsets[first + chunk.len()] - self.offsets[first]) as usize;
-                let mut counts = Vec::with_capacity(chunk.len());
-                let mut idx = Vec::with_capacity(pairs);
-                let mut w = Vec::with_capacity(pairs);
-                let mut g = Vec::with_capacity(pairs);
-                for (k, p) in chunk.iter().enumerate() {
-                    let before = idx.len();
-                    for &j in self.of(first + k) {
-                        let x = p - data[j as usize];
-                        if x.norm_squared() < r2 {
-                            let (wx, gw) = kernel.w_and_grad(&x);
-                            idx.push(j);
-                            w.push(wx as PairReal);
-                            g.push(std::array::from_fn(|d| gw[d] as PairReal));
-                        }
-                    }
-                    counts.push((idx.len() - before) as u32);
+            .for_each(|(c, counts)| {
+                for (k, count) in counts.iter_mut().enumerate() {
+                    let i = c * QUERY_CHUNK + k;
+                    let p = &queries[i];
+                    *count = self
+                        .of(i)
+                        .iter()
+                        .filter(|&&j| (p - data[j as usize]).norm_squared() < r2)
+                        .count() as u32;
                 }
-                (counts, idx, w, g)
-            })
-            .collect();
-        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
-        let mut out = Self {
-            offsets: Vec::with_capacity(queries.len() + 1),
-            indices: Vec::with_capacity(total),
-            w: Vec::with_capacity(total),
-            grad_w: Vec::with_capacity(total),
-        };
-        out.offsets.push(0u32);
-        for (counts, idx, w, g) in chunks {
-            for n in counts {
-                out.offsets.push(out.offsets.last().unwrap() + n);
-            }
-            out.indices.extend_from_slice(&idx);
-            out.w.extend_from_slice(&w);
-            out.grad_w.extend_from_slice(&g);
+            });
+        for i in 0..n {
+            out.offsets[i + 1] += out.offsets[i];
         }
-        out
+        let total = out.offsets[n] as usize;
+        out.indices.resize(total, 0);
+        out.w.resize(total, 0.0);
+        out.grad_w.resize(total, [0.0; D]);
+        let offsets = &out.offsets;
+        let mut idx_rest: &mut [u32] = &mut out.indices;
+        let mut w_rest: &mut [PairReal] = &mut out.w;
+        let mut g_rest: &mut [[PairReal; D]] = &mut out.grad_w;
+        let mut tasks = Vec::with_capacity(n.div_ceil(QUERY_CHUNK));
+        for i0 in (0..n).step_by(QUERY_CHUNK) {
+            let i1 = (i0 + QUERY_CHUNK).min(n);
+            let len = (offsets[i1] - offsets[i0]) as usize;
+            let (idx_head, idx_tail) = std::mem::take(&mut idx_rest).split_at_mut(len);
+            let (w_head, w_tail) = std::mem::take(&mut w_rest).split_at_mut(len);
+            let (g_head, g_tail) = std::mem::take(&mut g_rest).split_at_mut(len);
+            idx_rest = idx_tail;
+            w_rest = w_tail;
+            g_rest = g_tail;
+            tasks.push((i0, i1, idx_head, w_head, g_head));
+        }
+        tasks.into_par_iter().for_each(|(i0, i1, idx, w, g)| {
+            let mut slot = 0;
+            for (i, p) in (i0..i1).zip(&queries[i0..i1]) {
+                for &j in self.of(i) {
+                    let x = p - data[j as usize];
+                    if x.norm_squared() < r2 {
+                        let (wx, gw) = kernel.w_and_grad(&x);
+                        idx[slot] = j;
+                        w[slot] = wx as PairReal;
+                        g[slot] = std::array::from_fn(|d| gw[d] as PairReal);
+                        slot += 1;
+                    }
+                }
+            }
+            debug_assert_eq!(slot, idx.len(), "the count pass and the fill pass agree");
+        });
     }
 
     /// Evaluates and caches `W` and `∇W` for every stored pair.
@@ -539,52 +557,65 @@ impl<const D: usize> NeighborList<D> {
     /// with the cached kernel values carried over (`W` is symmetric, `∇W` changes sign). Equal to a spatial query
     /// of the data points among the query points, at the cost of a counting sort of the pairs.
     pub fn transpose(&self, data_len: usize) -> Self {
-        self.transpose_with_origin(data_len).0
+        let mut out = Self::default();
+        self.transpose_into(data_len, &mut out, None);
+        out
     }
 
     /// [`transpose`](Self::transpose), also returning for every pair slot of the transpose the slot of the same
     /// pair in `self` (to read per-pair data stored in this list's order from the transposed side).
     pub fn transpose_with_origin(&self, data_len: usize) -> (Self, Vec<u32>) {
-        let mut offsets = vec![0u32; data_len + 1];
+        let mut out = Self::default();
+        let mut origin = Vec::new();
+        self.transpose_into(data_len, &mut out, Some(&mut origin));
+        (out, origin)
+    }
+
+    /// [`transpose`](Self::transpose) into `out` (and the origin slots of
+    /// [`transpose_with_origin`](Self::transpose_with_origin) into `origin` if given), reusing their buffers.
+    pub fn transpose_into(
+        &self,
+        data_len: usize,
+        out: &mut Self,
+        mut origin: Option<&mut Vec<u32>>,
+    ) {
+        let n = self.indices.len();
+        let cached = self.w.len() == n;
+        out.offsets.clear();
+        out.offsets.resize(data_len + 1, 0);
         for &j in &self.indices {
-            offsets[j as usize + 1] += 1;
+            out.offsets[j as usize + 1] += 1;
         }
         for k in 0..data_len {
-            offsets[k + 1] += offsets[k];
+            out.offsets[k + 1] += out.offsets[k];
         }
-        let mut fill = offsets.clone();
-        let n = self.indices.len();
-        let mut indices = vec![0u32; n];
-        let mut origin = vec![0u32; n];
-        let cached = self.w.len() == n;
-        let mut w = if cached { vec![0.0; n] } else { Vec::new() };
-        let mut grad_w = if cached {
-            vec![[0.0; D]; n]
-        } else {
-            Vec::new()
-        };
+        out.indices.resize(n, 0);
+        out.w.resize(if cached { n } else { 0 }, 0.0);
+        out.grad_w.resize(if cached { n } else { 0 }, [0.0; D]);
+        if let Some(o) = origin.as_deref_mut() {
+            o.resize(n, 0);
+        }
+        // Each data point's next free slot; the offsets are restored below.
         for i in 0..self.len() {
             for p in self.range(i) {
                 let j = self.indices[p] as usize;
-                let slot = fill[j] as usize;
-                fill[j] += 1;
-                indices[slot] = i as u32;
-                origin[slot] = p as u32;
+                let slot = out.offsets[j] as usize;
+                out.offsets[j] += 1;
+                out.indices[slot] = i as u32;
+                if let Some(o) = origin.as_deref_mut() {
+                    o[slot] = p as u32;
+                }
                 if cached {
-                    w[slot] = self.w[p];
-                    grad_w[slot] = self.grad_w[p].map(|g| -g);
+                    out.w[slot] = self.w[p];
+                    out.grad_w[slot] = self.grad_w[p].map(|g| -g);
                 }
             }
         }
-        (
-            Self {
-                offsets,
-                indices,
-                w,
-                grad_w,
-            },
-            origin,
-        )
+        // After the fill, offsets[j] is the end of j's slots, which is the start of j + 1's.
+        for k in (1..=data_len).rev() {
+            out.offsets[k] = out.offsets[k - 1];
+        }
+        out.offsets[0] = 0;
     }
 
     /// Lists for `queries` query points without any neighbour (a phase pair that a scene does not have).
@@ -818,21 +849,37 @@ mod tests {
         let mut a = random_points::<3>(1200, 1.0, &mut seed);
         let mut b = random_points::<3>(800, 1.0, &mut seed);
         let (mut same, mut cross) = (VerletLists::default(), VerletLists::default());
+        // The lists are written into the same buffers every step (as the solver does); their transposes too.
+        let (mut same_out, mut cross_out) = (NeighborList::default(), NeighborList::default());
+        let mut transposed = NeighborList::default();
         // Steps of 0.2 % of H keep the candidates for a while; a jump of H forces a search.
         for step in 0..12 {
             let amplitude = if step == 8 { h } else { 0.002 * h };
             for p in a.iter_mut().chain(b.iter_mut()) {
                 *p += random_points::<3>(1, amplitude, &mut seed)[0];
             }
-            for (cache, data, same_set) in [(&mut same, &a, true), (&mut cross, &b, false)] {
-                let got = cache.update(&a, data, h, same_set, &k);
+            for (cache, out, data, same_set) in [
+                (&mut same, &mut same_out, &a, true),
+                (&mut cross, &mut cross_out, &b, false),
+            ] {
+                cache.update_into(&a, data, h, same_set, &k, out);
+                let got = &*out;
                 let mut want = NeighborList::build(&a, data, &Grid::build(data, h), h, same_set);
                 want.cache_kernel(&a, data, &k);
                 for i in 0..a.len() {
                     assert_eq!(
-                        sorted_pairs(&got, i),
+                        sorted_pairs(got, i),
                         sorted_pairs(&want, i),
                         "step {step}, point {i}"
+                    );
+                }
+                got.transpose_into(data.len(), &mut transposed, None);
+                let fresh = want.transpose(data.len());
+                for j in 0..data.len() {
+                    assert_eq!(
+                        sorted_pairs(&transposed, j),
+                        sorted_pairs(&fresh, j),
+                        "step {step}, transposed point {j}"
                     );
                 }
             }

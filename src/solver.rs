@@ -809,18 +809,33 @@ impl<const D: usize> Simulation<D> {
             self.fluid.permute(&order);
         }
         let x = &self.fluid.position;
-        self.fluid_fluid = self.fluid_fluid_cache.update(x, x, h, true, &self.kernel);
-        self.fluid_boundary =
-            self.fluid_boundary_cache
-                .update(x, &self.boundary.position, h, false, &self.kernel);
+        // Every list is rebuilt into its own buffers: between two searches a step allocates nothing here.
+        self.fluid_fluid_cache
+            .update_into(x, x, h, true, &self.kernel, &mut self.fluid_fluid);
+        self.fluid_boundary_cache.update_into(
+            x,
+            &self.boundary.position,
+            h,
+            false,
+            &self.kernel,
+            &mut self.fluid_boundary,
+        );
         // Wall–fluid lists are the transpose of the fluid–wall lists (no second spatial query).
-        self.boundary_fluid = self.fluid_boundary.transpose(self.boundary.len());
+        self.fluid_boundary
+            .transpose_into(self.boundary.len(), &mut self.boundary_fluid, None);
         if self.has_solids() {
             let t = Instant::now();
             if self.elastic.is_some() {
                 // Deforming bodies: Σ_l V_l W_kl and Eq. 3 change with the positions.
                 let s = &self.solid.position;
-                self.solid_solid = self.solid_solid_cache.update(s, s, h, true, &self.kernel);
+                self.solid_solid_cache.update_into(
+                    s,
+                    s,
+                    h,
+                    true,
+                    &self.kernel,
+                    &mut self.solid_solid,
+                );
                 density::solid_volume_sum(
                     &self.solid.volume,
                     &self.solid_solid,
@@ -840,10 +855,13 @@ impl<const D: usize> Simulation<D> {
                 }
             }
             let s = &self.solid.position;
-            self.fluid_solid = self.fluid_solid_cache.update(x, s, h, false, &self.kernel);
-            let (list, origin) = self.fluid_solid.transpose_with_origin(self.solid.len());
-            self.solid_fluid = list;
-            self.solid_fluid_origin = origin;
+            self.fluid_solid_cache
+                .update_into(x, s, h, false, &self.kernel, &mut self.fluid_solid);
+            self.fluid_solid.transpose_into(
+                self.solid.len(),
+                &mut self.solid_fluid,
+                Some(&mut self.solid_fluid_origin),
+            );
             self.porous_ms += ms_since(t);
         } else if self.fluid_solid.len() != self.fluid.len() {
             self.fluid_solid = NeighborList::empty(self.fluid.len());

@@ -4,10 +4,10 @@
 //! Particle counts per phase come from the shapes' volumes on the sampling lattice (spacing `2r`): fluid blocks,
 //! porous bodies (their pore water too when saturated) and the wall layers of tanks and obstacles. Fluid that
 //! inflows add later is not counted. The bytes per particle of each phase are measured (`docs/memory.md`): the
-//! peak resident memory of `porous run` on scenes of several sizes, which holds the particle fields, the
-//! neighbour lists with their kernel caches, the solver workspaces and the output buffers. Elastic particles carry
-//! their rest neighbourhoods (corrected gradients, hourglass weights) and the coupled solve's rows; their figure is
-//! taken from runs in which the water has entered the pores, when the fluid–solid lists are largest.
+//! peak resident memory of `porous run` over the first 0.2 s of scenes of several sizes (the peak grows over the
+//! first steps and then levels), which holds the particle fields, the neighbour lists with their kernel caches,
+//! the solver workspaces and the output buffers. Elastic particles also carry their rest neighbourhoods (corrected
+//! gradients, hourglass weights) and the coupled solve's rows.
 
 use super::{BodyKind, Boundary, Scene, Shape, BOUNDARY_LAYERS};
 use crate::math::Real;
@@ -17,9 +17,9 @@ pub const BASE_BYTES: Real = 30.0e6;
 
 /// Measured bytes per particle, `[2D, 3D]`, of the fluid, porous solid (rigid or fixed), elastic solid and wall
 /// samples (`docs/memory.md`).
-const FLUID_BYTES: [Real; 2] = [650.0, 1600.0];
-const SOLID_BYTES: [Real; 2] = [650.0, 1500.0];
-const ELASTIC_BYTES: [Real; 2] = [3000.0, 8500.0];
+const FLUID_BYTES: [Real; 2] = [1300.0, 2600.0];
+const SOLID_BYTES: [Real; 2] = [650.0, 1200.0];
+const ELASTIC_BYTES: [Real; 2] = [3000.0, 7000.0];
 const BOUNDARY_BYTES: [Real; 2] = [150.0, 300.0];
 
 /// Estimated particle counts and memory of a scene.

@@ -547,24 +547,60 @@ impl<const D: usize> ElasticSolid<D> {
             .zip(g.par_iter_mut())
             .enumerate()
             .for_each(|(k, (qk, gk))| {
-                let uk = u[k];
-                let mut f = Matrix::<D>::zeros();
-                let mut a = Matrix::<D>::zeros();
-                for s in self.slots(k) {
-                    let delta = u[self.neighbor[s] as usize] - uk;
-                    f.ger(1.0, &delta, &self.weighted_grad[s], 1.0);
-                    if hourglass {
-                        a.ger(1.0, &delta, &self.hourglass_offset[s], 1.0);
-                    }
-                }
-                *qk = stress(k, &f) * self.volume[k];
-                if hourglass {
-                    let scale = self.hourglass_scale[k];
-                    *qk -= (a - f * self.hourglass_moment[k]) * scale;
-                    *gk = f * scale;
-                }
+                let (f, a) = self.gradient_sums(u, k, hourglass);
+                (*qk, *gk) = self.operator_rows(k, &stress(k, &f), &f, &a, hourglass);
             });
-        let (q, g) = (&*q, &*g);
+        self.operator_output(u, q, g, hourglass, out, emit);
+    }
+
+    /// First pass of [`apply_operator`](Self::apply_operator) for particle `k`: `F_k = Σ_l δ_kl (V_l g_kl)ᵀ` and,
+    /// with hourglass control, `A_k = Σ_l δ_kl (c_kl X_kl)ᵀ` (`δ_kl = u_l − u_k`; zero without it).
+    #[inline]
+    fn gradient_sums(&self, u: &[Vector<D>], k: usize, hourglass: bool) -> (Matrix<D>, Matrix<D>) {
+        let uk = u[k];
+        let mut f = Matrix::<D>::zeros();
+        let mut a = Matrix::<D>::zeros();
+        for s in self.slots(k) {
+            let delta = u[self.neighbor[s] as usize] - uk;
+            f.ger(1.0, &delta, &self.weighted_grad[s], 1.0);
+            if hourglass {
+                a.ger(1.0, &delta, &self.hourglass_offset[s], 1.0);
+            }
+        }
+        (f, a)
+    }
+
+    /// `Q_k = V_k P_k − B_k` and `G_k = a_k F_k` from the stress `P_k` and the sums of
+    /// [`gradient_sums`](Self::gradient_sums) (`B_k = a_k (A_k − F_k M_k)`; `G_k` zero without hourglass control).
+    #[inline]
+    fn operator_rows(
+        &self,
+        k: usize,
+        p: &Matrix<D>,
+        f: &Matrix<D>,
+        a: &Matrix<D>,
+        hourglass: bool,
+    ) -> (Matrix<D>, Matrix<D>) {
+        let mut q = p * self.volume[k];
+        if hourglass {
+            let scale = self.hourglass_scale[k];
+            q -= (a - f * self.hourglass_moment[k]) * scale;
+            (q, f * scale)
+        } else {
+            (q, Matrix::<D>::zeros())
+        }
+    }
+
+    /// Second pass of [`apply_operator`](Self::apply_operator): `f_m` from the `Q` and `G` of every particle.
+    fn operator_output(
+        &self,
+        u: &[Vector<D>],
+        q: &[Matrix<D>],
+        g: &[Matrix<D>],
+        hourglass: bool,
+        out: &mut [Vector<D>],
+        emit: impl Fn(usize, Vector<D>, &mut Vector<D>) + Sync,
+    ) {
         out.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .enumerate()
@@ -598,38 +634,40 @@ impl<const D: usize> ElasticSolid<D> {
             / total
     }
 
-    /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`. Returns the
-    /// largest strain norm `‖ε_k‖`.
+    /// Rotations (polar decomposition, warm-started) and stresses `P_k = R_k σ_k` at positions `x`, and the forces
+    /// there. Returns the largest strain norm `‖ε_k‖`. One pass over the slots gives each particle's `F_k` (and the
+    /// hourglass sums), from which its rotation, stress and operator rows follow; a second pass gives the forces.
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
+        let n = self.len();
+        let hourglass = self.has_hourglass();
         let mut rotation = std::mem::take(&mut self.rotation);
         let mut stress = std::mem::take(&mut self.stress);
+        let mut force = std::mem::take(&mut self.force);
+        let mut buffers = std::mem::take(&mut *self.buffers.0.lock().expect("unpoisoned"));
+        let OperatorBuffers { q, g } = &mut buffers;
+        q.resize(n, Matrix::<D>::zeros());
+        g.resize(n, Matrix::<D>::zeros());
         let largest = rotation
             .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(stress.par_iter_mut())
+            .zip(q.par_iter_mut().zip(g.par_iter_mut()))
             .enumerate()
-            .map(|(k, (r, p))| {
-                let f = self.deformation_gradient(k, x);
+            .map(|(k, ((r, p), (qk, gk)))| {
+                let (f, a) = self.gradient_sums(x, k, hourglass);
                 *r = polar_rotation(&f, r);
                 let rt_f = r.transpose() * f;
                 let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
                 let sigma =
                     self.lame[k].stress(&strain) - Matrix::<D>::identity() * self.bloating[k];
                 *p = *r * sigma;
+                (*qk, *gk) = self.operator_rows(k, p, &f, &a, hourglass);
                 strain.norm()
             })
             .reduce(|| 0.0, Real::max);
+        self.operator_output(x, q, g, hourglass, &mut force, |_, f, o| *o = f);
         self.rotation = rotation;
         self.stress = stress;
-        let mut force = std::mem::take(&mut self.force);
-        let mut buffers = std::mem::take(&mut *self.buffers.0.lock().expect("unpoisoned"));
-        self.apply_operator(
-            x,
-            |k, _| self.stress[k],
-            &mut buffers,
-            &mut force,
-            |_, f, o| *o = f,
-        );
         self.force = force;
         *self.buffers.0.lock().expect("unpoisoned") = buffers;
         largest

@@ -146,16 +146,18 @@ fn shape_volume(shape: &Shape, dim: usize) -> Real {
 
 /// The memory this machine can give a new process: `MemAvailable` of `/proc/meminfo` (Linux), bytes.
 pub fn available_memory() -> Option<Real> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: Real = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024.0)
+    proc_kib("/proc/meminfo", "MemAvailable:")
 }
 
 /// The peak resident memory of this process so far: `VmHWM` of `/proc/self/status` (Linux), bytes.
 pub fn peak_resident_memory() -> Option<Real> {
-    let text = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    proc_kib("/proc/self/status", "VmHWM:")
+}
+
+/// The value in kB of the line starting with `key` in the `/proc` file `path`, in bytes.
+fn proc_kib(path: &str, key: &str) -> Option<Real> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
     let kib: Real = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024.0)
 }

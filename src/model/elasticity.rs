@@ -9,9 +9,10 @@
 //! ```
 //! is exact for every affine motion, also at the body's surface.
 //!
-//! **Stress.** `R_k` is the rotation of the polar decomposition `F_k = R_k S_k` (Müller et al. 2016, warm-started
-//! from the last step: robust in 2D and 3D, also for inverted neighbourhoods), `ε_k = sym(R_kᵀ F_k) − I`,
-//! `σ_k = 2μ ε_k + λ tr(ε_k) I` (Eq. 20) and the first Piola–Kirchhoff stress `P_k = R_k σ_k`.
+//! **Stress.** `R_k` is the rotation of the polar decomposition `F_k = R_k S_k` ([`crate::model::corotation`]:
+//! warm-started from the last step, robust in 2D and 3D, also for inverted neighbourhoods),
+//! `ε_k = sym(R_kᵀ F_k) − I`, `σ_k = 2μ ε_k + λ tr(ε_k) I` (Eq. 20) and the first Piola–Kirchhoff stress
+//! `P_k = R_k σ_k`.
 //!
 //! **Force (our reading of Eq. 19).** The force is the negative gradient of the corotated energy
 //! `E = Σ_k V_k (μ ‖S_k − I‖² + λ/2 tr(S_k − I)²)`, whose derivative is exactly `P_k = R_k σ_k`:
@@ -51,9 +52,9 @@
 
 use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector, MIN_PARALLEL_LEN};
+pub use crate::model::corotation::{determinant, polar_rotation};
 use crate::model::implicit::VelocityTerm;
 use crate::neighbors::{Grid, NeighborList};
-use nalgebra::{Matrix2, Matrix3, Rotation2, Rotation3};
 use rayon::prelude::*;
 
 /// Lamé parameters of an isotropic linear-elastic material.
@@ -110,37 +111,6 @@ impl SaturationResponse {
     }
 }
 
-/// `det m` in 2D or 3D (nalgebra's needs dimension bounds a const-generic `D` cannot state).
-pub fn determinant<const D: usize>(m: &Matrix<D>) -> Real {
-    match D {
-        2 => m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)],
-        3 => Matrix3::from_fn(|i, j| m[(i, j)]).determinant(),
-        _ => unreachable!("the solver runs in 2D and 3D only"),
-    }
-}
-
-/// The rotation of the polar decomposition of `f`, starting the iteration from `guess` (Müller et al. 2016, as
-/// implemented by nalgebra).
-pub fn polar_rotation<const D: usize>(f: &Matrix<D>, guess: &Matrix<D>) -> Matrix<D> {
-    const EPS: Real = 1e-12;
-    const MAX_ITER: usize = 50;
-    match D {
-        2 => {
-            let m = Matrix2::from_fn(|i, j| f[(i, j)]);
-            let g = Rotation2::from_matrix_unchecked(Matrix2::from_fn(|i, j| guess[(i, j)]));
-            let r = Rotation2::from_matrix_eps(&m, EPS, MAX_ITER, g);
-            Matrix::<D>::from_fn(|i, j| r.matrix()[(i, j)])
-        }
-        3 => {
-            let m = Matrix3::from_fn(|i, j| f[(i, j)]);
-            let g = Rotation3::from_matrix_unchecked(Matrix3::from_fn(|i, j| guess[(i, j)]));
-            let r = Rotation3::from_matrix_eps(&m, EPS, MAX_ITER, g);
-            Matrix::<D>::from_fn(|i, j| r.matrix()[(i, j)])
-        }
-        _ => unreachable!("the solver runs in 2D and 3D only"),
-    }
-}
-
 /// Default hourglass control strength `α` (scene field `hourglass_control`), chosen by measurement (see the
 /// module docs).
 pub const DEFAULT_HOURGLASS_CONTROL: Real = 5.0;
@@ -175,6 +145,8 @@ pub struct ElasticSolid<const D: usize> {
     hourglass_weight: Vec<Real>,
     /// Hourglass control strength `α_k` per particle (see the module docs; all 0: no hourglass term).
     hourglass: Vec<Real>,
+    /// Whether some `α_k > 0` (the products skip the hourglass sums otherwise).
+    has_hourglass: bool,
     /// The hourglass energy's Hessian diagonal (a multiple of `I`) per particle.
     hourglass_diagonal: Vec<Real>,
     /// `V_l g_kl` per slot: the weights of `F_k` (see [`deformation_gradient`](Self::deformation_gradient)).
@@ -339,6 +311,7 @@ impl<const D: usize> ElasticSolid<D> {
             rest_offset,
             hourglass_weight,
             hourglass: vec![0.0; n],
+            has_hourglass: false,
             hourglass_diagonal: vec![0.0; n],
             weighted_grad,
             reverse_grad,
@@ -355,6 +328,7 @@ impl<const D: usize> ElasticSolid<D> {
     pub fn set_hourglass(&mut self, alpha: Vec<Real>) {
         assert_eq!(alpha.len(), self.len());
         assert!(alpha.iter().all(|a| a.is_finite() && *a >= 0.0));
+        self.has_hourglass = alpha.iter().any(|&a| a > 0.0);
         self.hourglass = alpha;
         self.update_hourglass_diagonal();
     }
@@ -367,10 +341,6 @@ impl<const D: usize> ElasticSolid<D> {
         self.update_hourglass_hessian_diagonal();
     }
 
-    fn has_hourglass(&self) -> bool {
-        self.hourglass.iter().any(|&a| a > 0.0)
-    }
-
     /// The hourglass weight `α_k μ_k c_kl` of slot `s` of particle `k`.
     fn hourglass_coefficient(&self, k: usize, s: usize) -> Real {
         self.hourglass[k] * self.lame[k].mu * self.hourglass_weight[s]
@@ -380,7 +350,7 @@ impl<const D: usize> ElasticSolid<D> {
     /// `d_kl` (module docs). Once per change of `α` or `μ`, `O(N n²)` for `n` neighbours.
     fn update_hourglass_hessian_diagonal(&mut self) {
         let mut diag = vec![0.0; self.len()];
-        if self.has_hourglass() {
+        if self.has_hourglass {
             for k in 0..self.len() {
                 for s in self.slots(k) {
                     let c = self.hourglass_coefficient(k, s);
@@ -478,7 +448,7 @@ impl<const D: usize> ElasticSolid<D> {
             self.bloating[k] = self.response[k].bloating * sk * (2.0 * l.mu + D as Real * l.lambda);
             self.lame[k] = l;
         }
-        if self.has_hourglass() {
+        if self.has_hourglass {
             self.update_hourglass_diagonal();
         }
     }
@@ -538,7 +508,7 @@ impl<const D: usize> ElasticSolid<D> {
         emit: impl Fn(usize, Vector<D>, &mut Vector<D>) + Sync,
     ) {
         let n = self.len();
-        let hourglass = self.has_hourglass();
+        let hourglass = self.has_hourglass;
         let OperatorBuffers { q, g } = buffers;
         q.resize(n, Matrix::<D>::zeros());
         g.resize(n, Matrix::<D>::zeros());
@@ -639,7 +609,7 @@ impl<const D: usize> ElasticSolid<D> {
     /// hourglass sums), from which its rotation, stress and operator rows follow; a second pass gives the forces.
     pub fn update(&mut self, x: &[Vector<D>]) -> Real {
         let n = self.len();
-        let hourglass = self.has_hourglass();
+        let hourglass = self.has_hourglass;
         let mut rotation = std::mem::take(&mut self.rotation);
         let mut stress = std::mem::take(&mut self.stress);
         let mut force = std::mem::take(&mut self.force);

@@ -12,6 +12,7 @@
 //!   of Eq. 23.
 
 pub mod capillary;
+pub mod corotation;
 pub mod coupling;
 pub mod density;
 pub mod drag;

@@ -35,13 +35,17 @@
 //! 8.7 / 9.4 mm. After Ganzenmüller (2015) we penalise the part of each rest bond that `F_k` does not explain,
 //! `d_kl = x_l − x_k − F_k X_kl` (zero for every affine motion, invariant under rotations), with the energy
 //! ```text
-//! E_hg = ½ Σ_k Σ_l α μ_k c_kl |d_kl|²,   c_kl = V_k V_l W(X_kl) / |X_kl|²
+//! E_hg = ½ Σ_k Σ_l α μ_k c_kl |d_kl|²,   c_kl = −γ_D V_k V_l W′(|X_kl|) / |X_kl|
 //! ```
 //! (our form: a quadratic energy rather than Ganzenmüller's projected force, so that its force `−∂E_hg/∂x` is
 //! linear in `x`, conserves linear and angular momentum, and its Hessian is constant and exactly part of `K`
-//! below; `μ_k` follows Eq. 22). `α` is the scene's `hourglass_control` ([`DEFAULT_HOURGLASS_CONTROL`]): on the
-//! squeezed block α = 5 leaves a non-affine residual of 0.22 % of the spacing in the interior against 1.76 %
-//! without, and changes neither the own-weight column nor the swelling and softening checks beyond their
+//! below; `μ_k` follows Eq. 22). The weights are the kernel's radial slope, positive inside the support, so that
+//! `c_kl X_kl = −γ_D V_k V_l ∇W_kl`: the hourglass sums are then the deformation gradient's own sum times
+//! per-particle matrices, and the products need no pass over the slots of their own (see
+//! [`ElasticSolid::apply_operator`]). [`hourglass_scale_factor`] `γ_D` gives them the second moment of the weights
+//! `V_k V_l W(X_kl)/|X_kl|²` on a full lattice neighbourhood. `α` is the scene's `hourglass_control`
+//! ([`DEFAULT_HOURGLASS_CONTROL`]): on the squeezed block α = 5 leaves a non-affine residual of 0.21 % of the
+//! spacing in the interior against 1.76 % without (0.22 % with the `W/|X|²` weights), and changes neither the own-weight column nor the swelling and softening checks beyond their
 //! tolerances (tests). It does not touch affine deformations at all (tested), but stiffens curvature slightly.
 //!
 //! **Implicit part.** With the rotations held for the step, `f` is linear in the positions: `f(x + Δt v) =
@@ -111,6 +115,35 @@ impl SaturationResponse {
     }
 }
 
+/// `γ_D = (1/D) Σ_{l ≠ 0} V W(X_l)` over the sampling lattice (spacing `2r = H/2`, `V = (2r)^D`): 0.227 in 3D,
+/// 0.273 in 2D. With it the hourglass weights `c_kl = −γ_D V_k V_l W′(|X_kl|)/|X_kl|` have, on a full lattice
+/// neighbourhood, the second moment `Σ_l c_kl X_kl X_klᵀ = γ_D V_k I` of the weights `V_k V_l W(X_kl)/|X_kl|²`, so
+/// that the hourglass strength `α` means the same stiffness against the lattice's zero-energy modes.
+pub fn hourglass_scale_factor<const D: usize>(kernel: &CubicSpline<D>) -> Real {
+    let h = kernel.support();
+    let spacing = 0.5 * h;
+    let volume = spacing.powi(D as i32);
+    let reach = 2i64;
+    let cells = (2 * reach + 1).pow(D as u32);
+    let sum: Real = (0..cells)
+        .map(|c| {
+            let mut x = Vector::<D>::zeros();
+            let mut rem = c;
+            for d in 0..D {
+                x[d] = ((rem % (2 * reach + 1)) - reach) as Real * spacing;
+                rem /= 2 * reach + 1;
+            }
+            let d2 = x.norm_squared();
+            if d2 > 0.0 && d2 < h * h {
+                volume * kernel.w(&x)
+            } else {
+                0.0
+            }
+        })
+        .sum();
+    sum / D as Real
+}
+
 /// Default hourglass control strength `α` (scene field `hourglass_control`), chosen by measurement (see the
 /// module docs).
 pub const DEFAULT_HOURGLASS_CONTROL: Real = 5.0;
@@ -141,12 +174,16 @@ pub struct ElasticSolid<const D: usize> {
     stress: Vec<Matrix<D>>,
     /// Rest offsets `X_kl = X_l − X_k` per slot.
     rest_offset: Vec<Vector<D>>,
-    /// Hourglass weights `c_kl = V_k V_l W(X_kl) / |X_kl|²` per slot (0 for `l = k`).
+    /// Hourglass weights `c_kl = −γ_D V_k V_l W′(|X_kl|) / |X_kl|` per slot (module docs).
     hourglass_weight: Vec<Real>,
+    /// `C_k⁻¹ = Σ_l V_l X_kl ∇W_klᵀ` per particle (`−I` where the correction fell back to `−I`).
+    correction_inverse: Vec<Matrix<D>>,
     /// Hourglass control strength `α_k` per particle (see the module docs; all 0: no hourglass term).
     hourglass: Vec<Real>,
     /// Whether some `α_k > 0` (the products skip the hourglass sums otherwise).
     has_hourglass: bool,
+    /// `γ_D` of the hourglass weights ([`hourglass_scale_factor`]).
+    hourglass_gamma: Real,
     /// The hourglass energy's Hessian diagonal (a multiple of `I`) per particle.
     hourglass_diagonal: Vec<Real>,
     /// `V_l g_kl` per slot: the weights of `F_k` (see [`deformation_gradient`](Self::deformation_gradient)).
@@ -154,8 +191,6 @@ pub struct ElasticSolid<const D: usize> {
     /// `g_lk` per slot (k, l): the reverse slot's gradient, stored in this slot's order so that the force's second
     /// sum streams it.
     reverse_grad: Vec<Vector<D>>,
-    /// `c_kl X_kl` per slot (the hourglass weight times the rest offset).
-    hourglass_offset: Vec<Vector<D>>,
     /// `h_k = Σ_l c_kl X_kl` per particle.
     hourglass_sum: Vec<Vector<D>>,
     /// `M_k = Σ_l c_kl X_kl X_klᵀ` per particle.
@@ -173,7 +208,7 @@ pub struct ElasticSolid<const D: usize> {
 #[derive(Debug, Default)]
 struct OperatorBuffers<const D: usize> {
     q: Vec<Matrix<D>>,
-    g: Vec<Matrix<D>>,
+    own: Vec<Vector<D>>,
 }
 
 /// [`OperatorBuffers`] of the stiffness products, reused by every CG iteration (nothing is allocated there once
@@ -262,14 +297,35 @@ impl<const D: usize> ElasticSolid<D> {
         let rest_offset: Vec<Vector<D>> = (0..neighbor.len())
             .map(|s| rest[neighbor[s] as usize] - rest[owner[s] as usize])
             .collect();
+        let gamma = hourglass_scale_factor(kernel);
         let hourglass_weight: Vec<Real> = (0..neighbor.len())
             .map(|s| {
                 let x = &rest_offset[s];
                 let d2 = x.norm_squared();
                 if d2 > 0.0 {
-                    volume[owner[s] as usize] * volume[neighbor[s] as usize] * kernel.w(x) / d2
+                    // −W′(|X|)/|X| = −∇W(X)·X / |X|², positive inside the support.
+                    -gamma
+                        * volume[owner[s] as usize]
+                        * volume[neighbor[s] as usize]
+                        * kernel.grad_w(x).dot(x)
+                        / d2
                 } else {
                     0.0
+                }
+            })
+            .collect();
+        let correction_inverse: Vec<Matrix<D>> = (0..n)
+            .map(|k| {
+                let mut b = Matrix::<D>::zeros();
+                for s in offset[k]..offset[k + 1] {
+                    b += rest_offset[s]
+                        * kernel.grad_w(&rest_offset[s]).transpose()
+                        * volume[neighbor[s] as usize];
+                }
+                if b.try_inverse().is_some() {
+                    b
+                } else {
+                    -Matrix::<D>::identity()
                 }
             })
             .collect();
@@ -277,20 +333,17 @@ impl<const D: usize> ElasticSolid<D> {
             .map(|s| grad[s] * volume[neighbor[s] as usize])
             .collect();
         let reverse_grad = reverse.iter().map(|&b| grad[b as usize]).collect();
-        let hourglass_offset: Vec<Vector<D>> = (0..neighbor.len())
-            .map(|s| rest_offset[s] * hourglass_weight[s])
-            .collect();
         let hourglass_sum = (0..n)
             .map(|k| {
                 (offset[k]..offset[k + 1])
-                    .map(|s| hourglass_offset[s])
+                    .map(|s| rest_offset[s] * hourglass_weight[s])
                     .sum()
             })
             .collect();
         let hourglass_moment = (0..n)
             .map(|k| {
                 (offset[k]..offset[k + 1])
-                    .map(|s| hourglass_offset[s] * rest_offset[s].transpose())
+                    .map(|s| rest_offset[s] * rest_offset[s].transpose() * hourglass_weight[s])
                     .sum()
             })
             .collect();
@@ -310,12 +363,13 @@ impl<const D: usize> ElasticSolid<D> {
             stress: vec![Matrix::<D>::zeros(); n],
             rest_offset,
             hourglass_weight,
+            correction_inverse,
             hourglass: vec![0.0; n],
             has_hourglass: false,
+            hourglass_gamma: gamma,
             hourglass_diagonal: vec![0.0; n],
             weighted_grad,
             reverse_grad,
-            hourglass_offset,
             hourglass_sum,
             hourglass_moment,
             hourglass_scale: vec![0.0; n],
@@ -477,11 +531,13 @@ impl<const D: usize> ElasticSolid<D> {
     }
 
     /// `F_k = Σ_l V_l (x_l − x_k) g_klᵀ` (also the rate `Ḟ_k` when given velocities).
+    #[inline]
     pub fn deformation_gradient(&self, k: usize, x: &[Vector<D>]) -> Matrix<D> {
+        let xk = x[k];
         let mut f = Matrix::<D>::zeros();
         for s in self.slots(k) {
-            let l = self.neighbor[s] as usize;
-            f += (x[l] - x[k]) * self.weighted_grad[s].transpose();
+            let delta = x[self.neighbor[s] as usize] - xk;
+            f.ger(1.0, &delta, &self.weighted_grad[s], 1.0);
         }
         f
     }
@@ -496,9 +552,10 @@ impl<const D: usize> ElasticSolid<D> {
     /// [`hourglass_gradient`](Self::hourglass_gradient) in one pass over the slots. The bond terms are never
     /// stored: with `δ_kl = u_l − u_k`, `B_k = a_k (Σ_l δ_kl (c_kl X_kl)ᵀ − F_k M_k)` and
     /// `Σ_l (w_ml − w_lm) = Σ_l c_ml (a_m + a_l) δ_ml − G_m h_m − Σ_l G_l c_ml X_ml` with `G_k = a_k F_k`
-    /// (`X_lm = −X_ml`, `c` symmetric; `h_k`, `M_k` are the rest sums of `c X` and `c X Xᵀ`). Calls
-    /// `emit(m, f_m, &mut out[m])`. Two parallel passes over the particles, the first writing `Q` and `G` into
-    /// `buffers`, the second reading them; deterministic (every sum is over one particle's slots, in order).
+    /// (`X_lm = −X_ml`, `c` symmetric; `h_k`, `M_k` are the rest sums of `c X` and `c X Xᵀ`); the two hourglass
+    /// sums over slots reduce to per-particle products ([`operator_rows`](Self::operator_rows)). Calls
+    /// `emit(m, f_m, &mut out[m])`. Two parallel passes over the particles, the first writing each particle's rows
+    /// into `buffers`, the second reading them; deterministic (every sum is over one particle's slots, in order).
     fn apply_operator(
         &self,
         u: &[Vector<D>],
@@ -509,64 +566,56 @@ impl<const D: usize> ElasticSolid<D> {
     ) {
         let n = self.len();
         let hourglass = self.has_hourglass;
-        let OperatorBuffers { q, g } = buffers;
+        let OperatorBuffers { q, own } = buffers;
         q.resize(n, Matrix::<D>::zeros());
-        g.resize(n, Matrix::<D>::zeros());
+        own.resize(n, Vector::<D>::zeros());
         q.par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
-            .zip(g.par_iter_mut())
+            .zip(own.par_iter_mut())
             .enumerate()
-            .for_each(|(k, (qk, gk))| {
-                let (f, a) = self.gradient_sums(u, k, hourglass);
-                (*qk, *gk) = self.operator_rows(k, &stress(k, &f), &f, &a, hourglass);
+            .for_each(|(k, (qk, ok))| {
+                let f = self.deformation_gradient(k, u);
+                (*qk, *ok) = self.operator_rows(k, &stress(k, &f), &f, hourglass);
             });
-        self.operator_output(u, q, g, hourglass, out, emit);
+        self.operator_output(u, q, own, hourglass, out, emit);
     }
 
-    /// First pass of [`apply_operator`](Self::apply_operator) for particle `k`: `F_k = Σ_l δ_kl (V_l g_kl)ᵀ` and,
-    /// with hourglass control, `A_k = Σ_l δ_kl (c_kl X_kl)ᵀ` (`δ_kl = u_l − u_k`; zero without it).
-    #[inline]
-    fn gradient_sums(&self, u: &[Vector<D>], k: usize, hourglass: bool) -> (Matrix<D>, Matrix<D>) {
-        let uk = u[k];
-        let mut f = Matrix::<D>::zeros();
-        let mut a = Matrix::<D>::zeros();
-        for s in self.slots(k) {
-            let delta = u[self.neighbor[s] as usize] - uk;
-            f.ger(1.0, &delta, &self.weighted_grad[s], 1.0);
-            if hourglass {
-                a.ger(1.0, &delta, &self.hourglass_offset[s], 1.0);
-            }
-        }
-        (f, a)
-    }
-
-    /// `Q_k = V_k P_k − B_k` and `G_k = a_k F_k` from the stress `P_k` and the sums of
-    /// [`gradient_sums`](Self::gradient_sums) (`B_k = a_k (A_k − F_k M_k)`; `G_k` zero without hourglass control).
+    /// The per-particle rows of [`apply_operator`](Self::apply_operator) from the stress `P_k` and `F_k`: the
+    /// matrix `Q_k + H_k` that the neighbours' second pass reads and the particle's own term `Q_k s_k − G_k h_k`,
+    /// with `Q_k = V_k P_k − B_k`, `B_k = a_k (A_k − F_k M_k)`, `G_k = a_k F_k` and `H_k = γ_D V_k G_k C_k⁻ᵀ`. The
+    /// hourglass sum `A_k = Σ_l c_kl δ_kl X_klᵀ` needs no pass of its own: with `c_kl X_kl = −γ_D V_k V_l ∇W_kl`
+    /// it is `−γ_D V_k F_k C_k⁻¹`, and the neighbours' `Σ_l G_l c_ml X_ml = V_m Σ_l H_l g_lm` joins the stress
+    /// divergence.
     #[inline]
     fn operator_rows(
         &self,
         k: usize,
         p: &Matrix<D>,
         f: &Matrix<D>,
-        a: &Matrix<D>,
         hourglass: bool,
-    ) -> (Matrix<D>, Matrix<D>) {
+    ) -> (Matrix<D>, Vector<D>) {
         let mut q = p * self.volume[k];
         if hourglass {
-            let scale = self.hourglass_scale[k];
+            let (scale, gamma) = (self.hourglass_scale[k], self.hourglass_gamma);
+            let a = f * self.correction_inverse[k] * (-gamma * self.volume[k]);
             q -= (a - f * self.hourglass_moment[k]) * scale;
-            (q, f * scale)
+            let g = f * scale;
+            let own = q * self.grad_sum[k] - g * self.hourglass_sum[k];
+            let h = g * self.correction_inverse[k].transpose() * (gamma * self.volume[k]);
+            (q + h, own)
         } else {
-            (q, Matrix::<D>::zeros())
+            let own = q * self.grad_sum[k];
+            (q, own)
         }
     }
 
-    /// Second pass of [`apply_operator`](Self::apply_operator): `f_m` from the `Q` and `G` of every particle.
+    /// Second pass of [`apply_operator`](Self::apply_operator):
+    /// `f_m = (Q_m s_m − G_m h_m) − V_m Σ_l (Q_l + H_l) g_lm + Σ_l c_ml (a_m + a_l) δ_ml`.
     fn operator_output(
         &self,
         u: &[Vector<D>],
         q: &[Matrix<D>],
-        g: &[Matrix<D>],
+        own: &[Vector<D>],
         hourglass: bool,
         out: &mut [Vector<D>],
         emit: impl Fn(usize, Vector<D>, &mut Vector<D>) + Sync,
@@ -577,21 +626,17 @@ impl<const D: usize> ElasticSolid<D> {
             .for_each(|(m, o)| {
                 let mut back = Vector::<D>::zeros();
                 let mut bonds = Vector::<D>::zeros();
+                let um = u[m];
                 for s in self.slots(m) {
                     let l = self.neighbor[s] as usize;
                     back.gemv(1.0, &q[l], &self.reverse_grad[s], 1.0);
                     if hourglass {
                         let weight = self.hourglass_weight[s]
                             * (self.hourglass_scale[m] + self.hourglass_scale[l]);
-                        bonds += (u[l] - u[m]) * weight;
-                        bonds.gemv(-1.0, &g[l], &self.hourglass_offset[s], 1.0);
+                        bonds += (u[l] - um) * weight;
                     }
                 }
-                let mut f = q[m] * self.grad_sum[m] - back * self.volume[m];
-                if hourglass {
-                    f += bonds - g[m] * self.hourglass_sum[m];
-                }
-                emit(m, f, o);
+                emit(m, own[m] - back * self.volume[m] + bonds, o);
             });
     }
 
@@ -614,28 +659,28 @@ impl<const D: usize> ElasticSolid<D> {
         let mut stress = std::mem::take(&mut self.stress);
         let mut force = std::mem::take(&mut self.force);
         let mut buffers = std::mem::take(&mut *self.buffers.0.lock().expect("unpoisoned"));
-        let OperatorBuffers { q, g } = &mut buffers;
+        let OperatorBuffers { q, own } = &mut buffers;
         q.resize(n, Matrix::<D>::zeros());
-        g.resize(n, Matrix::<D>::zeros());
+        own.resize(n, Vector::<D>::zeros());
         let largest = rotation
             .par_iter_mut()
             .with_min_len(MIN_PARALLEL_LEN)
             .zip(stress.par_iter_mut())
-            .zip(q.par_iter_mut().zip(g.par_iter_mut()))
+            .zip(q.par_iter_mut().zip(own.par_iter_mut()))
             .enumerate()
-            .map(|(k, ((r, p), (qk, gk)))| {
-                let (f, a) = self.gradient_sums(x, k, hourglass);
+            .map(|(k, ((r, p), (qk, ok)))| {
+                let f = self.deformation_gradient(k, x);
                 *r = polar_rotation(&f, r);
                 let rt_f = r.transpose() * f;
                 let strain = (rt_f + rt_f.transpose()) * 0.5 - Matrix::<D>::identity();
                 let sigma =
                     self.lame[k].stress(&strain) - Matrix::<D>::identity() * self.bloating[k];
                 *p = *r * sigma;
-                (*qk, *gk) = self.operator_rows(k, p, &f, &a, hourglass);
+                (*qk, *ok) = self.operator_rows(k, p, &f, hourglass);
                 strain.norm()
             })
             .reduce(|| 0.0, Real::max);
-        self.operator_output(x, q, g, hourglass, &mut force, |_, f, o| *o = f);
+        self.operator_output(x, q, own, hourglass, &mut force, |_, f, o| *o = f);
         self.rotation = rotation;
         self.stress = stress;
         self.force = force;

@@ -123,7 +123,7 @@ mod tests {
             pseudo_random(seed + 1) - 0.5,
             pseudo_random(seed + 2) - 0.5,
         );
-        let angle = max_angle * pseudo_random(seed + 3).abs();
+        let angle = max_angle * pseudo_random(seed + 3);
         Rotation3::from_axis_angle(&Unit::new_normalize(axis), angle).into_inner()
     }
 
@@ -171,7 +171,7 @@ mod tests {
             let s = Matrix3::from_diagonal(&Vector3::new(
                 1.0 + 0.4 * pseudo_random(seed),
                 0.8 + 0.4 * pseudo_random(seed + 1),
-                -0.3 * pseudo_random(seed + 2).abs() - 0.05,
+                -0.3 * pseudo_random(seed + 2) - 0.05,
             ));
             let f = q * s;
             let r = rotation_3d(&f, q);

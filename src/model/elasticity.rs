@@ -45,8 +45,8 @@
 //! [`ElasticSolid::apply_operator`]). [`hourglass_scale_factor`] `γ_D` gives them the second moment of the weights
 //! `V_k V_l W(X_kl)/|X_kl|²` on a full lattice neighbourhood. `α` is the scene's `hourglass_control`
 //! ([`DEFAULT_HOURGLASS_CONTROL`]): on the squeezed block α = 5 leaves a non-affine residual of 0.21 % of the
-//! spacing in the interior against 1.76 % without (0.22 % with the `W/|X|²` weights), and changes neither the own-weight column nor the swelling and softening checks beyond their
-//! tolerances (tests). It does not touch affine deformations at all (tested), but stiffens curvature slightly.
+//! spacing in the interior against 1.76 % without, and changes neither the own-weight column nor the swelling and
+//! softening checks beyond their tolerances (tests). It does not touch affine deformations at all (tested), but stiffens curvature slightly.
 //!
 //! **Implicit part.** With the rotations held for the step, `f` is linear in the positions: `f(x + Δt v) =
 //! f(x) + Δt K v` with `K v` the same sum for `Ṗ_k = R_k σ(sym(R_kᵀ Ḟ_k))`, `Ḟ_k = Σ_l V_l (v_l − v_k) g_klᵀ`.
@@ -265,23 +265,30 @@ impl<const D: usize> ElasticSolid<D> {
                 })
             })
             .collect();
-        let (offset_ref, neighbor_ref) = (&offset, &neighbor);
-        let grad: Vec<Vector<D>> = (0..n)
+        let raw = |k: usize, s: usize| kernel.grad_w(&(rest[neighbor[s] as usize] - rest[k]));
+        // The kernel moments `C_k⁻¹ = Σ_l V_l X_kl ∇W_klᵀ`. A particle with too few neighbours to span space keeps
+        // the uncorrected gradient (scaled so that a full neighbourhood's moment ≈ −I would give the same result).
+        let correction_inverse: Vec<Matrix<D>> = (0..n)
             .into_par_iter()
             .with_min_len(MIN_PARALLEL_LEN)
-            .flat_map_iter(|k| {
-                let (offset, neighbor) = (offset_ref, neighbor_ref);
-                let slots = offset[k]..offset[k + 1];
-                let raw = move |s: usize| kernel.grad_w(&(rest[neighbor[s] as usize] - rest[k]));
-                let mut b = Matrix::<D>::zeros();
-                for s in slots.clone() {
+            .map(|k| {
+                let b = (offset[k]..offset[k + 1]).fold(Matrix::<D>::zeros(), |b, s| {
                     let l = neighbor[s] as usize;
-                    b += (rest[l] - rest[k]) * raw(s).transpose() * volume[l];
+                    b + (rest[l] - rest[k]) * raw(k, s).transpose() * volume[l]
+                });
+                if b.try_inverse().is_some() {
+                    b
+                } else {
+                    -Matrix::<D>::identity()
                 }
-                // A particle with too few neighbours to span space keeps the uncorrected gradient (scaled so
-                // that a full neighbourhood's B ≈ −I would give the same result).
-                let c = b.try_inverse().unwrap_or(-Matrix::<D>::identity());
-                slots.map(move |s| c.transpose() * raw(s))
+            })
+            .collect();
+        let grad: Vec<Vector<D>> = (0..n)
+            .flat_map(|k| {
+                let c = correction_inverse[k]
+                    .try_inverse()
+                    .unwrap_or(-Matrix::<D>::identity());
+                (offset[k]..offset[k + 1]).map(move |s| c.transpose() * raw(k, s))
             })
             .collect();
         let grad_sum = (0..n)
@@ -311,21 +318,6 @@ impl<const D: usize> ElasticSolid<D> {
                         / d2
                 } else {
                     0.0
-                }
-            })
-            .collect();
-        let correction_inverse: Vec<Matrix<D>> = (0..n)
-            .map(|k| {
-                let mut b = Matrix::<D>::zeros();
-                for s in offset[k]..offset[k + 1] {
-                    b += rest_offset[s]
-                        * kernel.grad_w(&rest_offset[s]).transpose()
-                        * volume[neighbor[s] as usize];
-                }
-                if b.try_inverse().is_some() {
-                    b
-                } else {
-                    -Matrix::<D>::identity()
                 }
             })
             .collect();

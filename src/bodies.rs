@@ -28,7 +28,7 @@ use crate::scene::PressureSolverSettings;
 use crate::scene::{Boundary, BoxShape, TankShape};
 
 /// A rigid body made of solid particles `first..first + offsets.len()`.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RigidBody<const D: usize> {
     /// Index of its first solid particle.
     pub first: usize,
@@ -205,7 +205,7 @@ impl<const D: usize> RigidBody<D> {
 /// start-up pressure transient of the saturated sampling (1.2e5 Pa at step 1, also with a fixed body) got
 /// kicks of 1.6 m/s and went unstable at t = 0.15 s; with the lagged buoyancy it settles (top 2.52 mm down,
 /// 2.51 mm with the earlier partitioned scheme).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ElasticBodies<const D: usize> {
     /// Solid particle index of each elastic particle.
     pub index: Vec<usize>,

@@ -8,7 +8,7 @@ use crate::math::{Real, Vector};
 use std::f64::consts::PI;
 
 /// Cubic spline kernel with precomputed normalisation for dimension `D`.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CubicSpline<const D: usize> {
     support: Real,
     inv_support: Real,

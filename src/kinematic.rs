@@ -16,7 +16,7 @@ use crate::scene::MovingBox;
 use std::ops::Range;
 
 /// The samples of one moving box.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct MovingWall<const D: usize> {
     /// Index of the wall in the scene's `boundaries`.
     pub wall: usize,

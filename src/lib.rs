@@ -28,6 +28,7 @@
 
 pub mod analytic;
 pub mod bodies;
+pub mod checkpoint;
 pub mod interrupt;
 pub mod kernel;
 pub mod kinematic;
@@ -38,6 +39,7 @@ pub mod output;
 pub mod particles;
 pub mod run;
 pub mod scene;
+pub mod serde_arrays;
 pub mod solver;
 pub mod sources;
 pub mod study;

@@ -33,14 +33,16 @@ const fn bits_per_axis(d: usize) -> u32 {
 }
 
 /// Points of one phase sorted by grid cell.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Grid<const D: usize> {
     cell_size: Real,
     /// True if some axis has more cells than a key can hold, so that points beyond the last cell were stored in
     /// it (and queries beyond it must look there).
     clamped: bool,
+    #[serde(with = "crate::serde_arrays::one")]
     origin: [Real; D],
     /// Largest cell coordinate per axis (cells are `0..=max_cell[d]`).
+    #[serde(with = "crate::serde_arrays::one")]
     max_cell: [i64; D],
     /// Sorted unique keys of the non-empty cells.
     keys: Vec<u64>,
@@ -301,7 +303,7 @@ impl<const D: usize> Grid<D> {
 /// points since then, and a search runs whenever `d_q + d_d > skin H`. Displacements are measured per index, so
 /// anything that changes which particle an index holds (a re-sort, a source) either keeps the bound or exceeds it;
 /// a change of either count forces a search. Deterministic: the lists keep the candidates' order.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct VerletLists<const D: usize> {
     candidates: NeighborList<D>,
     queries: Vec<Vector<D>>,
@@ -371,13 +373,14 @@ impl<const D: usize> VerletLists<D> {
 }
 
 /// Neighbours of each point of a query phase within a phase of data points, in CSR form, with cached kernel values.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct NeighborList<const D: usize> {
     offsets: Vec<u32>,
     indices: Vec<u32>,
     /// `W(x_i − x_j)` per stored pair, in single precision (see [`PairReal`]).
     w: Vec<PairReal>,
     /// `∇_i W(x_i − x_j)` per stored pair, in single precision.
+    #[serde(with = "crate::serde_arrays::many")]
     grad_w: Vec<[PairReal; D]>,
 }
 

@@ -30,7 +30,7 @@ impl Phase {
 
 /// Fluid particles. Volumes are `V_f = 1/Σ_lattice W ≈ (2r)^D` over the scene's sampling lattice and masses
 /// `ρ_f⁰ V_f` (see `scene::fluid_volume`).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct FluidParticles<const D: usize> {
     /// Stable particle ids.
     pub id: Vec<u32>,
@@ -120,7 +120,7 @@ impl<const D: usize> FluidParticles<D> {
 
 /// Porous solid particles (MODEL.md "Sampling and masses"). Each samples a volume `V_k` of its body *including*
 /// the pores; its skeleton occupies `(1 − φ_k) V_k` and its mass is `m_k = (1 − φ_k) ρ_s⁰ V_k`.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct SolidParticles<const D: usize> {
     /// Stable particle ids (numbered separately from the fluid's).
     pub id: Vec<u32>,
@@ -169,7 +169,7 @@ impl<const D: usize> SolidParticles<D> {
 /// Wall samples (static, or moving with a kinematic wall) with Akinci et al. 2012 volumes `V_b = 1 / Σ_b' W_bb'`
 /// on the square lattice, and the fluid's volume on the hexagonal one, whose walls continue the fluid's lattice
 /// (`scene::sampling`).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct BoundaryParticles<const D: usize> {
     /// Positions of the wall samples.
     pub position: Vec<Vector<D>>,

@@ -167,7 +167,7 @@ pub enum SimError {
 }
 
 /// Solver settings taken from a scene.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Settings<const D: usize> {
     /// Particle radius `r`.
     pub particle_radius: Real,
@@ -209,7 +209,7 @@ pub struct SettleReport {
 }
 
 /// A porous body's fixed properties.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Body {
     /// The region it fills.
     pub shape: Shape,
@@ -229,7 +229,8 @@ pub struct Body {
     pub volume: Real,
 }
 
-/// A running simulation in `D` dimensions.
+/// A running simulation in `D` dimensions. Its whole state serializes (see [`crate::checkpoint`]).
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct Simulation<const D: usize> {
     settings: Settings<D>,
     kernel: CubicSpline<D>,
@@ -295,7 +296,8 @@ pub struct Simulation<const D: usize> {
     /// `α₀` and `β_cap` per solid particle.
     solid_adhesion: Vec<Real>,
     solid_falloff: Vec<Real>,
-    /// Milliseconds spent on porous parts in the current step.
+    /// Milliseconds spent on porous parts in the current step (timing only: not part of a checkpoint).
+    #[serde(skip)]
     porous_ms: Real,
     /// Pressure accelerations of the last pressures at the start of the step (see `solve_velocities`).
     pressure_guess: Vec<Vector<D>>,
@@ -303,7 +305,8 @@ pub struct Simulation<const D: usize> {
     solid_buoyancy: Vec<Vector<D>>,
     /// Masses of the unknowns of the coupled velocity system (fluid, then elastic particles).
     velocity_mass: Vec<Real>,
-    /// Milliseconds spent on the elastic bodies' own work in the current step.
+    /// Milliseconds spent on the elastic bodies' own work in the current step (timing only: not checkpointed).
+    #[serde(skip)]
     elastic_ms: Real,
     /// Inflows and drains.
     sources: Sources<D>,

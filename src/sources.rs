@@ -47,16 +47,17 @@ fn neighbour_buckets<'a, const D: usize>(
 }
 
 /// One inflow region prepared for the step loop.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 struct InflowColumns<const D: usize> {
     min: Vector<D>,
     level: Real,
     /// Columns per horizontal axis (the last entry is unused).
+    #[serde(with = "crate::serde_arrays::one")]
     counts: [usize; D],
 }
 
 /// The scene's inflows and drains, with the volumes they moved so far.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Sources<const D: usize> {
     inflows: Vec<InflowColumns<D>>,
     drains: Vec<(Vector<D>, Vector<D>)>,

@@ -1,7 +1,7 @@
 //! `porous`: run or check a scene.
 //!
 //! ```text
-//! porous run SCENE.json [--out DIR] [--until SECONDS] [--no-rrd] [--connect [ADDR]] [--threads N] [--max-memory SIZE]
+//! porous run SCENE.json [--out DIR] [--resume DIR] [--until SECONDS] [--no-rrd] [--connect [ADDR]] [--threads N] [--max-memory SIZE]
 //! porous check SCENE.json [--max-memory SIZE]
 //! ```
 //! Exit codes: 0 ok, 1 output error, 2 bad input, 3 the simulation became unstable (outputs flushed), 130 stopped
@@ -9,6 +9,7 @@
 
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use porous_sph::checkpoint::{self, Checkpointer, OutputClocks};
 use porous_sph::interrupt::{StopRequest, EXIT_INTERRUPTED};
 use porous_sph::model::elasticity::DEFAULT_HOURGLASS_CONTROL;
 use porous_sph::output::{Recorder, RrdTarget, TableWriter};
@@ -39,6 +40,10 @@ enum Command {
         /// Output directory (default out/<scene name>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Continue the run in this output directory from its last checkpoint (`output.checkpoint_interval`),
+        /// appending to its tables; the recording continues in `<scene>-from-step-<N>.rrd`.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
         /// Stop at this simulated time instead of the scene's end_time.
         #[arg(long)]
         until: Option<f64>,
@@ -76,6 +81,7 @@ fn main() -> ExitCode {
         Command::Run {
             scene,
             out,
+            resume,
             until,
             no_rrd,
             connect,
@@ -116,16 +122,43 @@ fn main() -> ExitCode {
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "scene".into());
-            let out = out.unwrap_or_else(|| PathBuf::from("out").join(&stem));
+            let resume = match (&out, resume) {
+                (Some(o), Some(r)) if o != &r => {
+                    eprintln!(
+                        "error: --out {} and --resume {} name different directories (a resumed run continues in its own)",
+                        o.display(),
+                        r.display()
+                    );
+                    return ExitCode::from(EXIT_BAD_INPUT);
+                }
+                (_, r) => r,
+            };
+            let out = resume
+                .clone()
+                .or(out)
+                .unwrap_or_else(|| PathBuf::from("out").join(&stem));
+            let resume_header = match &resume {
+                None => None,
+                Some(dir) => match resume_header(dir, &parsed) {
+                    Ok(h) => Some(h),
+                    Err(e) => {
+                        eprintln!("error: --resume: {e:#}");
+                        return ExitCode::from(EXIT_BAD_INPUT);
+                    }
+                },
+            };
             let target = match (no_rrd, connect) {
                 (true, _) => RrdTarget::None,
                 (false, Some(addr)) => RrdTarget::Connect((!addr.is_empty()).then_some(addr)),
-                (false, None) => RrdTarget::File(out.join(format!("{stem}.rrd"))),
+                (false, None) => RrdTarget::File(out.join(match &resume_header {
+                    None => format!("{stem}.rrd"),
+                    Some(h) => format!("{stem}-from-step-{}.rrd", h.step),
+                })),
             };
             let end = until.unwrap_or(parsed.end_time);
             let code = match parsed.dim {
-                2 => run_scene::<2>(&parsed, &out, target, end, &stem),
-                _ => run_scene::<3>(&parsed, &out, target, end, &stem),
+                2 => run_scene::<2>(&parsed, &out, target, end, &stem, resume_header.is_some()),
+                _ => run_scene::<3>(&parsed, &out, target, end, &stem, resume_header.is_some()),
             };
             if let Some(peak) = peak_resident_memory() {
                 const MIB: f64 = 1024.0 * 1024.0;
@@ -269,6 +302,82 @@ fn check(path: &std::path::Path, max_memory: Option<&str>) -> ExitCode {
     }
 }
 
+/// The header of the checkpoint in `dir`, checked against `scene`.
+fn resume_header(dir: &std::path::Path, scene: &Scene) -> anyhow::Result<checkpoint::Header> {
+    let path = dir.join(checkpoint::FILE);
+    anyhow::ensure!(
+        path.exists(),
+        "no checkpoint in {} (a run writes {} when its scene sets `output.checkpoint_interval`)",
+        dir.display(),
+        checkpoint::FILE
+    );
+    let header = checkpoint::read_header(&path)?;
+    header
+        .check_matches(scene)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(header)
+}
+
+/// The run's outputs: tables, recording and checkpoints, as one observer (a checkpoint holds the others' clocks).
+struct Outputs {
+    tables: TableWriter,
+    rec: Recorder,
+    checkpoints: Option<Checkpointer>,
+    /// The clocks of the checkpoint a resumed run continues from.
+    resumed: Option<OutputClocks>,
+}
+
+impl Outputs {
+    fn clocks(&self) -> OutputClocks {
+        OutputClocks {
+            snapshots: self.tables.snapshot_clock(),
+            frames: self.rec.frame_clock(),
+            recording_id: self.rec.recording_id(),
+            checkpoints: None,
+        }
+    }
+
+    /// The last checkpoint, of the state where the run stopped (if the scene writes checkpoints).
+    fn write_final<const D: usize>(&mut self, sim: &Simulation<D>) -> anyhow::Result<()> {
+        let clocks = self.clocks();
+        match self.checkpoints.as_mut() {
+            Some(c) => c.write_final(sim, clocks),
+            None => Ok(()),
+        }
+    }
+
+    fn close(&mut self) -> anyhow::Result<()> {
+        self.tables.close().and(self.rec.close())
+    }
+}
+
+impl<const D: usize> Observer<D> for Outputs {
+    fn start(&mut self, sim: &Simulation<D>) -> anyhow::Result<()> {
+        self.tables.start(sim)?;
+        self.rec.start(sim)?;
+        if let Some(c) = &self.resumed {
+            self.rec.set_frame_clock(c.frames);
+        }
+        Ok(())
+    }
+
+    fn observe(&mut self, sim: &Simulation<D>, stats: &StepStats) -> anyhow::Result<()> {
+        self.tables.observe(sim, stats)?;
+        self.rec.observe(sim, stats)?;
+        let clocks = self.clocks();
+        if let Some(c) = self.checkpoints.as_mut() {
+            c.after_step(sim, stats.dt, || clocks)?;
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self, sim: &Simulation<D>) -> anyhow::Result<()> {
+        let tables = Observer::<D>::finish(&mut self.tables, sim);
+        let rec = Observer::<D>::finish(&mut self.rec, sim);
+        tables.and(rec)
+    }
+}
+
 /// The progress bar: simulated time, steps per second and solver iterations.
 struct Progress {
     bar: ProgressBar,
@@ -303,23 +412,68 @@ fn run_scene<const D: usize>(
     target: RrdTarget,
     end: f64,
     name: &str,
+    resume: bool,
 ) -> ExitCode {
-    let mut sim = match Simulation::<D>::from_scene(scene) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_BAD_INPUT);
+    let (mut sim, resumed) = if resume {
+        match checkpoint::read::<D>(&out.join(checkpoint::FILE), scene) {
+            Ok((header, sim)) => {
+                println!(
+                    "porous: resuming from the checkpoint at t = {:.4} s (step {})",
+                    header.time, header.step
+                );
+                (sim, Some(header))
+            }
+            Err(e) => {
+                eprintln!("error: --resume: {e:#}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
+        }
+    } else {
+        match Simulation::<D>::from_scene(scene) {
+            Ok(s) => (s, None),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_BAD_INPUT);
+            }
         }
     };
-    let setup = || -> anyhow::Result<(Recorder, TableWriter)> {
+    let setup = || -> anyhow::Result<Outputs> {
         std::fs::create_dir_all(out)?;
-        let mut rec = Recorder::new(&format!("porous/{name}"), &target)?;
+        let clocks = resumed.as_ref().map(|h| h.outputs.clone());
+        let id = clocks.as_ref().and_then(|c| c.recording_id.as_deref());
+        let mut rec = Recorder::with_recording_id(&format!("porous/{name}"), &target, id)?;
         rec.set_case("", scene.output.frame_interval);
-        let mut tables = TableWriter::create(out, scene.output.snapshot_interval)?;
-        tables.set_case(name);
-        Ok((rec, tables))
+        let tables = match &resumed {
+            None => {
+                let mut t = TableWriter::create(out, scene.output.snapshot_interval)?;
+                t.set_case(name);
+                t
+            }
+            Some(h) => {
+                let (t, warnings) = TableWriter::resume(
+                    out,
+                    scene.output.snapshot_interval,
+                    name,
+                    h.step,
+                    h.outputs.snapshots,
+                )?;
+                for w in warnings {
+                    eprintln!("porous: warning: {w}");
+                }
+                t
+            }
+        };
+        let checkpoints = scene.output.checkpoint_interval.map(|dt| {
+            Checkpointer::new(out, scene, dt, clocks.as_ref().and_then(|c| c.checkpoints))
+        });
+        Ok(Outputs {
+            tables,
+            rec,
+            checkpoints,
+            resumed: clocks,
+        })
     };
-    let (mut rec, mut tables) = match setup() {
+    let mut outputs = match setup() {
         Ok(v) => v,
         Err(e) => {
             eprintln!("error: cannot set up outputs in {}: {e:#}", out.display());
@@ -364,10 +518,14 @@ fn run_scene<const D: usize>(
     let outcome = run(
         &mut sim,
         end,
-        &mut [&mut progress, &mut tables, &mut rec],
+        &mut [&mut progress, &mut outputs],
         &[stop.flag()],
     );
-    let closed = tables.close().and(rec.close());
+    let last_checkpoint = match &outcome {
+        Ok(Outcome::Completed | Outcome::Interrupted) => outputs.write_final(&sim),
+        _ => Ok(()),
+    };
+    let closed = last_checkpoint.and(outputs.close());
     let code = match outcome {
         Ok(Outcome::Completed) => {
             println!(

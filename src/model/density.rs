@@ -62,7 +62,7 @@ pub fn fluid_density<const D: usize>(
 /// solids keeps Eq. 1 unchanged; `c → φ/(V_f W(0))` for very sparse water), which makes Eq. 4 equal `ρ_f⁰` for
 /// pore water on its natural lattice. The continuum sum and Eq. 6 are unchanged (the self term has no gradient);
 /// the change of `c` as a particle moves is neglected, like the change of `H` in adaptive SPH codes.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PorePacking {
     /// `c` at `φ^loc = k / (len − 1)`.
     table: Vec<Real>,

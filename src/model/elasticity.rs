@@ -62,7 +62,7 @@ use crate::neighbors::{Grid, NeighborList};
 use rayon::prelude::*;
 
 /// Lamé parameters of an isotropic linear-elastic material.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Lame {
     /// First Lamé parameter `λ` in Pa.
     pub lambda: Real,
@@ -87,7 +87,7 @@ impl Lame {
 }
 
 /// How a particle's material responds to its saturation (Eq. 21–22); the default does not respond.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SaturationResponse {
     /// `β_bloat`: linear swelling strain of a free body at saturation 1.
     pub bloating: Real,
@@ -149,7 +149,7 @@ pub fn hourglass_scale_factor<const D: usize>(kernel: &CubicSpline<D>) -> Real {
 pub const DEFAULT_HOURGLASS_CONTROL: Real = 5.0;
 
 /// The elastic particles of all elastic bodies: rest state, rotations and stresses.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ElasticSolid<const D: usize> {
     volume: Vec<Real>,
     /// Current (saturation-dependent) and dry Lamé parameters, the response to saturation, and the bloating
@@ -200,6 +200,7 @@ pub struct ElasticSolid<const D: usize> {
     /// The forces at the positions of the last update (elastic and hourglass).
     force: Vec<Vector<D>>,
     /// Buffers of the stiffness products.
+    #[serde(skip)]
     buffers: ProductBuffers<D>,
 }
 

@@ -88,7 +88,7 @@ fn dot<const D: usize>(a: &[Vector<D>], b: &[Vector<D>]) -> Real {
 }
 
 /// Reusable buffers of the CG solve (no allocation in the step loop once warm).
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct CgWorkspace<const D: usize> {
     rhs: Vec<Vector<D>>,
     r: Vec<Vector<D>>,

@@ -92,7 +92,7 @@ pub struct PressureStats {
 }
 
 /// Source, Jacobi diagonal and error of the rows of one set of static samples.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 struct SampleRows {
     source: Vec<Real>,
     diagonal: Vec<Real>,
@@ -101,7 +101,7 @@ struct SampleRows {
 }
 
 /// Reusable per-particle buffers of the pressure solve.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct PressureWorkspace<const D: usize> {
     source: Vec<Real>,
     diagonal: Vec<Real>,

@@ -76,7 +76,7 @@ pub struct SkeletonStats {
 }
 
 /// Pressures and buffers of the skeleton pressure solve of all elastic bodies.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SkeletonPressure<const D: usize> {
     /// `ρ⁰_k` per elastic particle.
     rest_density: Vec<Real>,

@@ -45,6 +45,7 @@
 //! file's chunks, kept until the footer is written) with the square of the number of cases; a 585-case stability
 //! sweep ran out of 24 GB that way.
 
+use crate::checkpoint::Clock;
 use crate::math::{Real, Vector};
 use crate::run::Observer;
 use crate::solver::{Simulation, StepStats};
@@ -298,13 +299,6 @@ impl Layout {
     }
 }
 
-/// The frame clock: frames are due at `origin + k · interval`.
-#[derive(Clone, Copy, Debug)]
-struct FrameClock {
-    origin: Real,
-    next: u64,
-}
-
 /// Writes a Rerun recording of one or more cases (see the module docs for the layout).
 ///
 /// An [`Observer`]: `start` logs the walls and the first fluid frame, `observe` logs the solver statistics of every
@@ -314,7 +308,8 @@ pub struct Recorder {
     stream: Option<RecordingStream>,
     prefix: String,
     frame_interval: Real,
-    clock: Option<FrameClock>,
+    /// The frame clock: frames are due at `origin + k · interval`.
+    clock: Option<Clock>,
     /// Cases seen so far, for the blueprint (a mutex because overlays are logged through `&self`).
     layout: Mutex<Layout>,
     /// Streaming to a live viewer: re-send the blueprint whenever it changes (a file gets the first case's, then
@@ -335,9 +330,25 @@ fn y_up(points: &[[f64; 2]]) -> Vec<[f32; 2]> {
 impl Recorder {
     /// Opens a recording for application `app_id`. [`RrdTarget::None`] gives a recorder that does nothing.
     pub fn new(app_id: &str, target: &RrdTarget) -> anyhow::Result<Self> {
+        Self::with_recording_id(app_id, target, None)
+    }
+
+    /// [`Recorder::new`] with the recording id `id` (`None`: a random one). A resumed run's recording takes the id
+    /// of the run it continues, so that the viewer shows the two files as one recording.
+    pub fn with_recording_id(
+        app_id: &str,
+        target: &RrdTarget,
+        id: Option<&str>,
+    ) -> anyhow::Result<Self> {
         let app_id = rerun::ApplicationId::try_new(app_id)
             .map_err(|e| anyhow::anyhow!("invalid recording application id {app_id:?}: {e}"))?;
-        let builder = || RecordingStreamBuilder::new(app_id.clone());
+        let builder = || {
+            let b = RecordingStreamBuilder::new(app_id.clone());
+            match id {
+                Some(id) => b.recording_id(id),
+                None => b,
+            }
+        };
         let flush_context = match target {
             RrdTarget::File(path) => format!("flushing the recording {}", path.display()),
             RrdTarget::Connect(_) => {
@@ -388,6 +399,25 @@ impl Recorder {
         self.prefix = prefix.trim_matches('/').to_string();
         self.frame_interval = frame_interval;
         self.clock = None;
+    }
+
+    /// The recording's id (`None` without a stream).
+    pub fn recording_id(&self) -> Option<String> {
+        let info = self.stream.as_ref()?.store_info()?;
+        Some(info.recording_id().to_string())
+    }
+
+    /// The frame clock (`None` before the first frame of a case), for a checkpoint.
+    pub fn frame_clock(&self) -> Option<Clock> {
+        self.clock
+    }
+
+    /// Sets the frame clock, after `start`, when a run resumes from a checkpoint: the frames then fall where the
+    /// uninterrupted run logs them.
+    pub fn set_frame_clock(&mut self, clock: Option<Clock>) {
+        if clock.is_some() {
+            self.clock = clock;
+        }
     }
 
     /// The underlying stream (`None` for [`RrdTarget::None`] or after [`Recorder::close`]), for study overlays
@@ -701,7 +731,7 @@ impl<const D: usize> Observer<D> for Recorder {
             true,
         )?;
         self.log_fluid(rec, sim)?;
-        self.clock = Some(FrameClock {
+        self.clock = Some(Clock {
             origin: sim.time(),
             next: 1,
         });
@@ -756,11 +786,11 @@ impl<const D: usize> Observer<D> for Recorder {
         if due {
             self.log_fluid(rec, sim)?;
             self.clock = Some(match self.clock {
-                None => FrameClock {
+                None => Clock {
                     origin: stats.time,
                     next: 1,
                 },
-                Some(c) if self.frame_interval > 0.0 => FrameClock {
+                Some(c) if self.frame_interval > 0.0 => Clock {
                     origin: c.origin,
                     next: ((t - c.origin) / self.frame_interval).floor() as u64 + 1,
                 },

@@ -23,13 +23,15 @@
 //!
 //! Parquet files are written to a temporary name and renamed, so a reader never sees half a file.
 
+use crate::checkpoint::Clock;
 use crate::math::Real;
 use crate::run::Observer;
 use crate::solver::{Simulation, StepStats};
 use anyhow::Context as _;
 use polars::prelude::{
-    ChunkFull, Column, CsvReadOptions, CsvWriter, DataFrame, Float64Chunked, IntoColumn,
-    ParquetReader, ParquetWriter, PolarsResult, SerReader, SerWriter, StringChunked, UInt64Chunked,
+    ChunkCompareIneq, ChunkFull, Column, CsvReadOptions, CsvWriter, DataFrame, DataType,
+    Float64Chunked, IntoColumn, ParquetReader, ParquetWriter, PolarsResult, SerReader, SerWriter,
+    StringChunked, UInt64Chunked,
 };
 use std::fs::File;
 use std::io::Write as _;
@@ -156,6 +158,22 @@ fn partial_path(path: &Path) -> PathBuf {
         .unwrap_or_default();
     name.push(".partial");
     path.with_file_name(name)
+}
+
+/// `df` with the columns of `template`, in its order and of its types (a table read back from CSV has inferred
+/// types).
+fn conform(df: &DataFrame, template: &DataFrame) -> anyhow::Result<DataFrame> {
+    let columns = template
+        .columns()
+        .iter()
+        .map(|t| {
+            let c = df
+                .column(t.name())
+                .with_context(|| format!("the table has no column `{}`", t.name()))?;
+            Ok(c.cast(t.dtype())?)
+        })
+        .collect::<anyhow::Result<Vec<Column>>>()?;
+    Ok(DataFrame::new_infer_height(columns)?)
 }
 
 /// Per-step statistics, column by column.
@@ -387,13 +405,6 @@ struct OpenParticleFile {
     partial: PathBuf,
 }
 
-/// The snapshot clock: snapshots are due at `origin + k · interval`.
-#[derive(Clone, Copy, Debug)]
-struct SnapshotClock {
-    origin: Real,
-    next: u64,
-}
-
 /// Writes the step, residual and particle tables of one or more cases into a directory (see the module docs).
 ///
 /// An [`Observer`]: `start` takes the first particle snapshot, `observe` appends a step row (and a snapshot
@@ -403,15 +414,21 @@ pub struct TableWriter {
     dir: PathBuf,
     case: String,
     snapshot_interval: Option<Real>,
-    clock: Option<SnapshotClock>,
+    /// The particle-snapshot clock: snapshots are due at `origin + k · interval`.
+    clock: Option<Clock>,
     /// `steps.csv`, open for appending; `None` once closed.
     csv: Option<File>,
     steps: StepRows,
     residuals: ResidualRows,
+    /// Rows of the run this one resumes (up to its checkpoint), written before `steps` and `residuals`.
+    earlier_steps: Option<DataFrame>,
+    earlier_residuals: Option<DataFrame>,
     particles: Option<OpenParticleFile>,
     /// `particles.parquet` holds finished snapshots of earlier cases (or of earlier parts of this one).
     particles_on_disk: bool,
     closed: bool,
+    /// Continues a resumed run: the next `start` keeps the snapshot clock and takes no snapshot.
+    resumed: bool,
 }
 
 impl TableWriter {
@@ -455,10 +472,125 @@ impl TableWriter {
             csv: Some(csv),
             steps,
             residuals: ResidualRows::default(),
+            earlier_steps: None,
+            earlier_residuals: None,
             particles: None,
             particles_on_disk: false,
             closed: false,
+            resumed: false,
         })
+    }
+
+    /// Continues the tables in `dir` of a run resumed from its checkpoint at `step`: the rows of steps up to
+    /// `step` are kept (from `steps.parquet`, `residuals.parquet` and `particles.parquet`, as the stopped run left
+    /// them complete; `steps.csv` stands in for `steps.parquet` if that is missing), later ones dropped, since the
+    /// resumed run writes them again. `steps.csv` is rewritten with the kept rows and appended to as usual.
+    /// `clock` is the particle-snapshot clock at the checkpoint; the writer takes no snapshot at `start`, so the
+    /// snapshots fall where the uninterrupted run takes them. Returns the writer and what could not be kept.
+    pub fn resume(
+        dir: &Path,
+        snapshot_interval: Option<f64>,
+        case: &str,
+        step: u64,
+        clock: Option<Clock>,
+    ) -> anyhow::Result<(Self, Vec<String>)> {
+        let mut warnings = Vec::new();
+        let read_parquet = |name: &str| -> anyhow::Result<Option<DataFrame>> {
+            let path = dir.join(name);
+            if !path.exists() {
+                return Ok(None);
+            }
+            let file =
+                File::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+            let df = ParquetReader::new(file)
+                .finish()
+                .with_context(|| format!("reading {}", path.display()))?;
+            Ok(Some(df))
+        };
+        let up_to_step = |df: DataFrame| -> anyhow::Result<DataFrame> {
+            let steps = df.column("step")?.cast(&DataType::UInt64)?;
+            let mask = steps.as_materialized_series().u64()?.lt_eq(step);
+            Ok(df.filter(&mask)?)
+        };
+        let template = StepRows::default().frame(0)?;
+        let steps = match read_parquet("steps.parquet")? {
+            Some(df) => Some(df),
+            None if dir.join("steps.csv").exists() => {
+                warnings.push(
+                    "steps.parquet is missing (the run did not close its tables): the step rows come from steps.csv, \
+                     residuals and particle snapshots before the checkpoint only as far as they were closed"
+                        .to_string(),
+                );
+                Some(read_csv(&dir.join("steps.csv"))?)
+            }
+            None => None,
+        };
+        let earlier_steps = match steps {
+            Some(df) => {
+                let df = up_to_step(conform(&df, &template)?)?;
+                anyhow::ensure!(
+                    df.height() > 0 || step == 0,
+                    "{} has no rows up to the checkpoint's step {step}",
+                    dir.display()
+                );
+                Some(df)
+            }
+            None => None,
+        };
+        let earlier_residuals = match read_parquet("residuals.parquet")? {
+            Some(df) => Some(up_to_step(conform(
+                &df,
+                &ResidualRows::default().frame()?,
+            )?)?),
+            None => None,
+        };
+        let mut particles_on_disk = false;
+        if snapshot_interval.is_some() {
+            let partial = dir.join("particles.parquet.partial");
+            if partial.exists() {
+                warnings.push(format!(
+                    "{} was never finished (the run did not close its tables) and is dropped",
+                    partial.display()
+                ));
+                std::fs::remove_file(&partial)
+                    .with_context(|| format!("cannot remove {}", partial.display()))?;
+            }
+            if let Some(df) = read_parquet("particles.parquet")? {
+                let mut kept = up_to_step(df)?;
+                write_parquet(&mut kept, &dir.join("particles.parquet"))?;
+                particles_on_disk = true;
+            }
+        }
+        let csv_path = dir.join("steps.csv");
+        let mut csv = File::create(&csv_path)
+            .with_context(|| format!("cannot create {}", csv_path.display()))?;
+        let mut head = earlier_steps.clone().unwrap_or(template);
+        CsvWriter::new(&mut csv)
+            .include_header(true)
+            .finish(&mut head)
+            .with_context(|| format!("writing {}", csv_path.display()))?;
+        let writer = Self {
+            dir: dir.to_path_buf(),
+            case: case.to_string(),
+            snapshot_interval,
+            clock,
+            csv: Some(csv),
+            steps: StepRows::default(),
+            residuals: ResidualRows::default(),
+            earlier_steps,
+            earlier_residuals,
+            particles: None,
+            particles_on_disk,
+            closed: false,
+            resumed: true,
+        };
+        Ok((writer, warnings))
+    }
+
+    /// The particle-snapshot clock (`None` before the first snapshot of a case, or without snapshots), for a
+    /// checkpoint.
+    pub fn snapshot_clock(&self) -> Option<Clock> {
+        self.clock
     }
 
     /// Sets the `case` column of the rows that follow and resets the snapshot clock (the next `start` or
@@ -466,6 +598,7 @@ impl TableWriter {
     pub fn set_case(&mut self, case: &str) {
         self.case = case.to_string();
         self.clock = None;
+        self.resumed = false;
     }
 
     /// Writes the final files (see [`TableWriter::finish_files`]) and closes `steps.csv`. Later calls do nothing.
@@ -491,15 +624,23 @@ impl TableWriter {
         if let Some(csv) = self.csv.as_mut() {
             keep(csv.flush().context("flushing steps.csv"));
         }
+        let after = |earlier: &Option<DataFrame>, df: DataFrame| -> PolarsResult<DataFrame> {
+            match earlier {
+                Some(e) => e.vstack(&df),
+                None => Ok(df),
+            }
+        };
         keep(
             self.steps
                 .frame(0)
+                .and_then(|df| after(&self.earlier_steps, df))
                 .map_err(Into::into)
                 .and_then(|mut df| write_parquet(&mut df, &self.path("steps.parquet"))),
         );
         keep(
             self.residuals
                 .frame()
+                .and_then(|df| after(&self.earlier_residuals, df))
                 .map_err(Into::into)
                 .and_then(|mut df| write_parquet(&mut df, &self.path("residuals.parquet"))),
         );
@@ -575,11 +716,11 @@ impl TableWriter {
         };
         let t = sim.time() + 0.5 * dt;
         let clock = match self.clock {
-            None => SnapshotClock {
+            None => Clock {
                 origin: sim.time(),
                 next: 1,
             },
-            Some(c) if t >= c.origin + c.next as Real * interval => SnapshotClock {
+            Some(c) if t >= c.origin + c.next as Real * interval => Clock {
                 origin: c.origin,
                 next: ((t - c.origin) / interval).floor() as u64 + 1,
             },
@@ -604,6 +745,9 @@ impl<const D: usize> Observer<D> for TableWriter {
             "the table writer of {} is closed",
             self.dir.display()
         );
+        if std::mem::take(&mut self.resumed) {
+            return Ok(());
+        }
         self.clock = None;
         self.snapshot_if_due(sim, 0.0)
     }

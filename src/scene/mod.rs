@@ -581,6 +581,9 @@ pub struct OutputSettings {
     pub frame_interval: Real,
     /// Simulated seconds between particle snapshots in `particles.parquet`; `null` writes none.
     pub snapshot_interval: Option<Real>,
+    /// Simulated seconds between checkpoints (`checkpoint.msgpack`, from which `porous run --resume` continues);
+    /// `null` (the default) writes none.
+    pub checkpoint_interval: Option<Real>,
 }
 
 impl Default for OutputSettings {
@@ -588,6 +591,7 @@ impl Default for OutputSettings {
         Self {
             frame_interval: 1.0 / 60.0,
             snapshot_interval: Some(0.1),
+            checkpoint_interval: None,
         }
     }
 }

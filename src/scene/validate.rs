@@ -383,6 +383,9 @@ pub(super) fn validate(s: &Scene) -> Result<(), SceneError> {
         positive("stability.runaway_speed", speed)?;
     }
     positive("output.frame_interval", s.output.frame_interval)?;
+    if let Some(dt) = s.output.checkpoint_interval {
+        positive("output.checkpoint_interval", dt)?;
+    }
     if let Some(dt) = s.output.snapshot_interval {
         positive("output.snapshot_interval", dt)?;
     }

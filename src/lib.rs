@@ -12,7 +12,7 @@
 //! - [`bodies`]: rigid and elastic porous bodies; [`kinematic`]: moving walls; [`sources`]: inflows and drains; [`solver`]: the time step; [`run`]: the loop
 //!   that feeds observers; [`interrupt`]: stop requests (SIGINT, SIGTERM, SIGHUP);
 //! - [`output`]: Rerun recordings and Polars tables; [`study`]: the harness of the validation studies;
-//!   [`analytic`]: the closed-form predictions they compare with.
+//!   [`analytic`]: the closed-form predictions they compare with; [`fit`]: least-squares fits of their series.
 //!
 //! ```
 //! use porous_sph::{scene::Scene, solver::Simulation};
@@ -29,6 +29,7 @@
 pub mod analytic;
 pub mod bodies;
 pub mod checkpoint;
+pub mod fit;
 pub mod interrupt;
 pub mod kernel;
 pub mod kinematic;

@@ -20,6 +20,7 @@
 //! (`adhesion,falloff,time,wet_height,saturated_height,water_level`, one row per sample).
 
 use polars::prelude::Column;
+use porous_sph::fit::Line;
 use porous_sph::kernel::CubicSpline;
 use porous_sph::math::{Real, Vector};
 use porous_sph::model::capillary::{adhesion_for_rise, kernel_second_moment};
@@ -602,25 +603,6 @@ fn slab_runs(study: &mut Study, c: &Config, slab: &Slab) {
     );
 }
 
-/// Least-squares line through `(x, y)`: slope and R².
-fn fit(points: &[(Real, Real)]) -> (Real, Real) {
-    let n = points.len() as Real;
-    let mx = points.iter().map(|p| p.0).sum::<Real>() / n;
-    let my = points.iter().map(|p| p.1).sum::<Real>() / n;
-    let sxx: Real = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: Real = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let syy: Real = points.iter().map(|p| (p.1 - my).powi(2)).sum();
-    let slope = sxy / sxx;
-    (
-        slope,
-        if syy > 0.0 {
-            sxy * sxy / (sxx * syy)
-        } else {
-            Real::NAN
-        },
-    )
-}
-
 fn main() {
     let (mut study, c) = Study::start::<Config>("capillary_study");
     let h = 4.0 * c.particle_radius;
@@ -679,7 +661,12 @@ fn main() {
             .filter(|p| p.1 < c.block_height - c.water_level - h)
             .collect();
         if below.len() >= 3 {
-            let (slope, r2) = fit(&below);
+            let (x, y): (Vec<Real>, Vec<Real>) = below.iter().copied().unzip();
+            let Line {
+                slope,
+                r_squared: r2,
+                ..
+            } = Line::fit(&x, &y);
             let predicted = rise_per_adhesion(2, c.particle_radius);
             study.check(
                 &case,

@@ -17,9 +17,9 @@
 //! - **Climb**: an elastic porous block (φ 0.6, α₀ 500, β_cap 0.5, μ_por 1) standing between two pools. `climb.csv`:
 //!   `time,wet_front,pool_level,saturated_front,block_top` (wet front: highest solid particle with S > 0.1;
 //!   saturated front: with S > 0.9; pool level: median top of the fluid columns over the pools, 2H from the block
-//!   and the walls). Checks, on means over the last `climb_window` seconds: the wet front has levelled (its mean
-//!   rise above the pools moved at most 2r since the window before), and the rises of both fronts match the
-//!   capillary model's equilibrium, saturation falling linearly from 1 at `(1 − β) Z*` to 0 at
+//!   and the walls). Checks: both fronts have levelled (an exponential approach fitted to each front's rise over
+//!   the last half of the run leaves at most 2r to come, `fit::Approach`), and their mean rises over the last
+//!   `climb_window` seconds match the capillary model's equilibrium, saturation falling linearly from 1 at `(1 − β) Z*` to 0 at
 //!   `Z* = α₀ M₂/(d ρ g V_f)` (capped by the block's top).
 //!
 //! Every case writes its scene as `<case>.scene.json` (run it with `porous run`) and also checks that no fluid
@@ -30,6 +30,7 @@
 
 use polars::prelude::Column;
 use porous_sph::analytic::GreenAmpt;
+use porous_sph::fit::Approach;
 use porous_sph::math::{Matrix, Real, Vector};
 use porous_sph::model::capillary::kernel_second_moment;
 use porous_sph::model::drag::darcy_coefficient;
@@ -53,8 +54,8 @@ struct Config {
     climb_radius: Real,
     /// Simulated seconds of Climb.
     climb_end: Real,
-    /// Climb's checks average over this many final seconds; the fronts count as levelled when the mean wet-front
-    /// rise over it differs from that over the window before by at most 2r.
+    /// Climb's front heights are averaged over this many final seconds (the fronts count as levelled when an
+    /// exponential approach fitted over the last half of the run leaves at most 2r to come).
     climb_window: Real,
     /// Particle radius of Float, m (the fork's own: 0.025).
     float_radius: Real,
@@ -569,7 +570,6 @@ fn climb(study: &mut Study, c: &Config) {
     let saturated = |row: &[Real]| row[3] - row[2];
     let room = |row: &[Real]| row[4] - row[2];
     let wet_rise = mean(end - w, end, &wet);
-    let earlier_rise = mean(end - 2.0 * w, end - w, &wet);
     let saturated_rise = mean(end - w, end, &saturated);
     let room = mean(end - w, end, &room);
     // The model's equilibrium (MODEL.md, capillary rise): saturation 1 up to (1 − β) Z* above the pools, falling
@@ -581,15 +581,43 @@ fn climb(study: &mut Study, c: &Config) {
          (1 − β) Z* = {:.3} m)",
         (1.0 - beta) * z_star,
     );
-    // Fronts and the pool level are particle centres, each resolved to a particle radius: tolerance 2r. The
-    // equilibrium checks mean something only once the fronts have stopped climbing, which the first row checks.
-    study.check_at_most(
-        &case,
-        &format!("mean wet-front rise, last {w} s minus the {w} s before (levelled: at most 2r)"),
-        (wet_rise - earlier_rise).abs(),
-        2.0 * r,
-        "m",
-    );
+    // Levelled: an exponential approach fitted to each front's rise over the last half of the run (near equilibrium
+    // a Darcy-limited rise approaches its height exponentially) leaves at most 2r to come. A front still climbing
+    // steadily fits no approach and leaves far more.
+    for (name, rise) in [
+        ("wet", &wet as &dyn Fn(&[Real]) -> Real),
+        ("saturated", &saturated),
+    ] {
+        let (t, z): (Vec<Real>, Vec<Real>) = probe
+            .rows
+            .iter()
+            .filter(|row| row[0] >= 0.5 * end - 1e-9 && row[2].is_finite() && rise(row).is_finite())
+            .map(|row| (row[0], rise(row)))
+            .unzip();
+        let fitted = Approach::fit(&t, &z);
+        let remaining = fitted.map_or(Real::NAN, |f| f.remaining().abs());
+        if let Some(f) = fitted {
+            println!(
+                "{STUDY}: {case}: {name} front's rise from {:.2} s fits {:.3} − {:.3}·exp(−(t − {:.2})/{:.2}) m \
+                 (rms {:.4} m{}): {:.3} m still to come",
+                f.start,
+                f.asymptote,
+                f.amplitude,
+                f.start,
+                f.time_constant,
+                f.rms,
+                if f.bounded { ", no curvature: still climbing steadily" } else { "" },
+                f.remaining(),
+            );
+        }
+        study.check_at_most(
+            &case,
+            &format!("{name} front: rise still to come by the exponential approach fitted over the last half (levelled: at most 2r)"),
+            remaining,
+            2.0 * r,
+            "m",
+        );
+    }
     study.check_close(
         &case,
         &format!(

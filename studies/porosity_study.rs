@@ -15,6 +15,7 @@
 //! Writes `absorption.csv` with columns `porosity,absorbed_fraction,expected_fraction,saturation_mean`.
 
 use polars::prelude::Column;
+use porous_sph::fit::Line;
 use porous_sph::math::Real;
 use porous_sph::model::drag::darcy_coefficient;
 use porous_sph::scene::{
@@ -255,22 +256,6 @@ fn soak<const D: usize>(study: &mut Study, c: &Config, porosity: Real) -> Option
     })
 }
 
-/// Least-squares line `y = a + b x` and its coefficient of determination R².
-fn linear_fit(x: &[Real], y: &[Real]) -> (Real, Real, Real) {
-    let n = x.len() as Real;
-    let (mx, my) = (x.iter().sum::<Real>() / n, y.iter().sum::<Real>() / n);
-    let sxy: Real = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let sxx: Real = x.iter().map(|a| (a - mx).powi(2)).sum();
-    let syy: Real = y.iter().map(|b| (b - my).powi(2)).sum();
-    let slope = sxy / sxx;
-    let r2 = if syy > 0.0 {
-        sxy * sxy / (sxx * syy)
-    } else {
-        1.0
-    };
-    (my - slope * mx, slope, r2)
-}
-
 fn run_all<const D: usize>(study: &mut Study, c: &Config) {
     let results: Vec<Soaked> = c
         .porosities
@@ -295,8 +280,11 @@ fn run_all<const D: usize>(study: &mut Study, c: &Config) {
         .collect();
     study.log_comparison("absorption", c.soak_time, &expected, &measured);
     if results.len() >= 3 {
-        let (intercept, slope, r2) =
-            linear_fit(&col(|s| s.porosity), &col(|s| s.absorbed_fraction));
+        let Line {
+            intercept,
+            slope,
+            r_squared: r2,
+        } = Line::fit(&col(|s| s.porosity), &col(|s| s.absorbed_fraction));
         println!("{STUDY}: absorbed fraction ≈ {intercept:.4} + {slope:.4} φ");
         study.check(
             "all",

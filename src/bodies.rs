@@ -17,12 +17,21 @@
 //! its radius `r` from each wall face; the body is moved out by the largest penetration along each face normal and
 //! its velocity into that face is removed (inelastic, frictionless). Contact exerts no torque (a simplification:
 //! a tipping box on the floor does not roll over by contact); the fluid's forces and gravity do act on rotation.
+//!
+//! **Contact between rigid bodies** ([`resolve_body_contacts`]) is resolved the same way: after every body has
+//! stepped, two bodies whose particles come closer than a spacing `2r` (the distance of neighbouring particles in
+//! one body) are moved apart along the contact normal `N` (the penetration-weighted mean of the directions of the
+//! pairs that overlap) by the deepest penetration, shared in inverse proportion to their masses so that their
+//! common centre of mass stays put, and the approaching part of their relative velocity along `N` is removed by
+//! equal and opposite impulses (inelastic, frictionless: linear momentum is conserved). A few sweeps over the pairs
+//! and the walls settle stacks of several bodies. Without it a sinker passes through a floater, their particles
+//! overlap, and the solid volume fraction around the fluid in between exceeds one.
 
 use crate::kernel::CubicSpline;
 use crate::math::{Matrix, Real, Vector};
 use crate::model::elasticity::{ElasticSolid, ElasticTerm, Lame, SaturationResponse};
 use crate::model::skeleton_pressure::{SkeletonPressure, SkeletonStats, SkeletonView};
-use crate::neighbors::NeighborList;
+use crate::neighbors::{Grid, NeighborList};
 use crate::particles::SolidParticles;
 use crate::scene::PressureSolverSettings;
 use crate::scene::{Boundary, BoxShape, TankShape};
@@ -159,6 +168,19 @@ impl<const D: usize> RigidBody<D> {
         self.resolve_contact(walls, radius);
     }
 
+    /// The particles' current positions.
+    fn positions(&self) -> Vec<Vector<D>> {
+        self.offsets
+            .iter()
+            .map(|r0| self.center + self.rotation * r0)
+            .collect()
+    }
+
+    /// The largest distance of a particle from the centre of mass.
+    fn extent(&self) -> Real {
+        self.offsets.iter().map(|r| r.norm()).fold(0.0, Real::max)
+    }
+
     /// Moves the body out of the walls and removes its velocity into them (see the module docs).
     fn resolve_contact(&mut self, walls: &[ContactWall<D>], radius: Real) {
         let mut push = Push::default();
@@ -181,6 +203,89 @@ impl<const D: usize> RigidBody<D> {
             *x = self.center + r;
             *v = self.velocity + w * r;
         }
+    }
+}
+
+/// Sweeps over the pairs of bodies and the walls in [`resolve_body_contacts`].
+const CONTACT_SWEEPS: usize = 4;
+
+/// Separates rigid bodies whose particles overlap (closer than `2 radius`) and removes their approaching relative
+/// velocity, then keeps every body off the walls again (see the module docs); a few sweeps. Returns the number of
+/// pairs of bodies that were in contact in the first sweep.
+pub fn resolve_body_contacts<const D: usize>(
+    bodies: &mut [&mut RigidBody<D>],
+    walls: &[ContactWall<D>],
+    radius: Real,
+) -> usize {
+    let spacing = 2.0 * radius;
+    let mut touching = 0;
+    for sweep in 0..CONTACT_SWEEPS {
+        let mut moved = false;
+        for a in 0..bodies.len() {
+            for b in a + 1..bodies.len() {
+                let (left, right) = bodies.split_at_mut(b);
+                if let Some((normal, depth)) = overlap(&*left[a], &*right[0], spacing) {
+                    separate(&mut *left[a], &mut *right[0], &normal, depth);
+                    touching += usize::from(sweep == 0);
+                    moved = true;
+                }
+            }
+        }
+        if !moved {
+            break;
+        }
+        for body in bodies.iter_mut() {
+            body.resolve_contact(walls, radius);
+        }
+    }
+    touching
+}
+
+/// The contact normal (from `b` towards `a`) and the deepest penetration of two bodies whose particles come
+/// closer than `spacing`; `None` if none do.
+fn overlap<const D: usize>(
+    a: &RigidBody<D>,
+    b: &RigidBody<D>,
+    spacing: Real,
+) -> Option<(Vector<D>, Real)> {
+    if (a.center - b.center).norm() >= a.extent() + b.extent() + spacing {
+        return None;
+    }
+    let (xa, xb) = (a.positions(), b.positions());
+    let grid = Grid::build(&xb, spacing);
+    let mut sum = Vector::<D>::zeros();
+    let mut deepest: Real = 0.0;
+    for x in &xa {
+        grid.for_each_candidate(x, |_, y| {
+            let d = x - y;
+            let dist = d.norm();
+            if dist < spacing && dist > 0.0 {
+                let depth = spacing - dist;
+                sum += d * (depth / dist);
+                deepest = deepest.max(depth);
+            }
+        });
+    }
+    let n = sum.norm();
+    (deepest > 0.0 && n > 0.0).then(|| (sum / n, deepest))
+}
+
+/// Moves `a` along `normal` and `b` against it by `depth` in all, in inverse proportion to their masses, and
+/// removes their approaching relative velocity along `normal` by equal and opposite impulses.
+fn separate<const D: usize>(
+    a: &mut RigidBody<D>,
+    b: &mut RigidBody<D>,
+    normal: &Vector<D>,
+    depth: Real,
+) {
+    let total = a.mass + b.mass;
+    a.center += normal * (depth * b.mass / total);
+    b.center -= normal * (depth * a.mass / total);
+    let approach = (a.velocity - b.velocity).dot(normal);
+    if approach < 0.0 {
+        let impulse = -approach * a.mass * b.mass / total;
+        a.velocity += normal * (impulse / a.mass);
+        b.velocity -= normal * (impulse / b.mass);
     }
 }
 
@@ -746,5 +851,65 @@ mod tests {
         let lowest = pos.iter().map(|p| p[1]).fold(Real::INFINITY, Real::min);
         assert!((lowest - 0.005).abs() < 1e-9, "resting at {lowest}");
         assert!(body.velocity[1].abs() < 1e-12);
+    }
+
+    /// A square lattice block of `n × n` particles of spacing `2r` centred at `c`.
+    fn block(c: Vector<2>, n: usize, r: Real) -> Vec<Vector<2>> {
+        let half = (n as Real - 1.0) * r;
+        (0..n * n)
+            .map(|k| {
+                c + Vector::<2>::new(
+                    (k % n) as Real * 2.0 * r - half,
+                    (k / n) as Real * 2.0 * r - half,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn colliding_bodies_stop_a_spacing_apart_and_keep_their_momentum() {
+        let r = 0.01;
+        let (xa, xb) = (
+            block(Vector::<2>::new(0.0, 0.0), 6, r),
+            block(Vector::<2>::new(0.2, 0.0), 4, r),
+        );
+        let mut a = RigidBody::<2>::new(0, &xa, &vec![2.0; xa.len()]);
+        let mut b = RigidBody::<2>::new(xa.len(), &xb, &vec![1.0; xb.len()]);
+        (a.velocity, b.velocity) = (Vector::<2>::new(1.0, 0.1), Vector::<2>::new(-2.0, 0.1));
+        let momentum = a.velocity * a.mass + b.velocity * b.mass;
+        let dt = 1e-3;
+        let mut contacts = 0;
+        for _ in 0..200 {
+            for body in [&mut a, &mut b] {
+                let pos = body.positions();
+                let zero = vec![Vector::<2>::zeros(); pos.len()];
+                body.step(
+                    Vector::<2>::zeros(),
+                    &pos,
+                    &zero,
+                    &vec![0.0; pos.len()],
+                    &[],
+                    r,
+                    dt,
+                );
+            }
+            contacts += resolve_body_contacts(&mut [&mut a, &mut b], &[], r);
+            // Never closer than a spacing (to rounding), whatever the approach speed.
+            let closest = a
+                .positions()
+                .iter()
+                .flat_map(|x| b.positions().into_iter().map(move |y| (x - y).norm()))
+                .fold(Real::INFINITY, Real::min);
+            assert!(closest >= 2.0 * r - 1e-12, "particles {closest} apart");
+        }
+        assert!(contacts > 0, "the bodies never met");
+        let after = a.velocity * a.mass + b.velocity * b.mass;
+        assert!(
+            (after - momentum).norm() < 1e-12 * momentum.norm(),
+            "{momentum} -> {after}"
+        );
+        // Inelastic along the normal (x): they move on together; the tangential velocities are untouched.
+        assert!((a.velocity[0] - b.velocity[0]).abs() < 1e-12);
+        assert!((a.velocity[1] - 0.1).abs() < 1e-12 && (b.velocity[1] - 0.1).abs() < 1e-12);
     }
 }

@@ -17,7 +17,9 @@
 //! porous parts), so the saving is visible. The solver knows nothing of outputs: observers read [`Simulation`]'s
 //! state through its accessors and the returned statistics.
 
-use crate::bodies::{self, ContactShape, ContactWall, ElasticBodies, RigidBody};
+use crate::bodies::{
+    self, resolve_body_contacts, ContactShape, ContactWall, ElasticBodies, RigidBody,
+};
 use crate::kernel::CubicSpline;
 use crate::kinematic::MovingWall;
 use crate::math::{
@@ -1452,8 +1454,9 @@ impl<const D: usize> Simulation<D> {
             .collect()
     }
 
-    /// Moves the rigid bodies by one step under gravity and the fluid's forces on their particles, and writes
-    /// their particles' positions and velocities (see [`crate::bodies`]).
+    /// Moves the rigid bodies by one step under gravity and the fluid's forces on their particles, resolves their
+    /// contact with the walls and with each other, and writes their particles' positions and velocities (see
+    /// [`crate::bodies`]).
     fn move_rigid_bodies(&mut self, walls: &[ContactWall<D>], dt: Real) {
         let g = self.settings.gravity;
         let r = self.settings.particle_radius;
@@ -1477,6 +1480,14 @@ impl<const D: usize> Simulation<D> {
                 r,
                 dt,
             );
+        }
+        if self.rigid.len() > 1 {
+            let mut bodies: Vec<&mut RigidBody<D>> =
+                self.rigid.iter_mut().map(|(_, b)| b).collect();
+            resolve_body_contacts(&mut bodies, walls, r);
+        }
+        for (_, body) in &self.rigid {
+            let range = body.first..body.first + body.len();
             let (x, v) = (
                 &mut self.solid.position[range.clone()],
                 &mut self.solid.velocity[range],

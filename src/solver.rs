@@ -229,6 +229,9 @@ pub struct Body {
     pub particles: usize,
     /// Its sampled volume `Σ_k V_k`, pores included.
     pub volume: Real,
+    /// Whether its pores started full (`saturated` in the scene).
+    #[serde(default)]
+    pub saturated: bool,
 }
 
 /// A running simulation in `D` dimensions. Its whole state serializes (see [`crate::checkpoint`]).
@@ -431,6 +434,7 @@ impl<const D: usize> Simulation<D> {
             .iter()
             .map(|b| Body {
                 shape: b.shape.clone(),
+                saturated: b.saturated,
                 porosity: b.porosity,
                 solid_density: b.solid_density,
                 drag: match b.permeability {
@@ -693,10 +697,16 @@ impl<const D: usize> Simulation<D> {
                 format!(
                     "porous_bodies[{k}]: porosity {} is below {limit:.3} ({D}D): the pore water's spacing \
                      2r φ^(-1/{D}) = {:.2} r exceeds 0.75 H = {:.1} r, so the kernel hardly connects pore particles and \
-                     the pores hold their water loosely; use a higher porosity or 3D",
+                     the pores hold their water loosely{}; use a higher porosity or 3D",
                     b.porosity,
                     2.0 * b.porosity.powf(-1.0 / D as Real),
                     0.75 * h / r,
+                    if b.saturated {
+                        " (a body that starts saturated can have pore water blown out at tens of m/s, which the \
+                         stability guard stops)"
+                    } else {
+                        ""
+                    },
                 )
             })
             .chain(passable)

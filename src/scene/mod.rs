@@ -42,9 +42,15 @@ pub enum SceneError {
         /// The cause.
         source: std::io::Error,
     },
-    /// Malformed JSON, a missing or unknown field, or a value of the wrong type.
-    #[error("malformed scene: {0}")]
-    Parse(#[from] serde_json::Error),
+    /// Malformed JSON, a missing or unknown field, or a value of the wrong type, at `path` (e.g.
+    /// `porous_bodies[0].kind`; `.` for the whole document).
+    #[error("malformed scene at `{path}`: {source}")]
+    Parse {
+        /// Where in the document.
+        path: String,
+        /// The cause.
+        source: serde_json::Error,
+    },
     /// A value outside its allowed range.
     #[error("scene field `{field}`: {message}")]
     Invalid {
@@ -626,7 +632,16 @@ impl Scene {
 
     /// Parses a scene from JSON and validates it.
     pub fn from_json(text: &str) -> Result<Self, SceneError> {
-        let scene: Scene = serde_json::from_str(text)?;
+        let mut document = serde_json::Deserializer::from_str(text);
+        let scene: Scene =
+            serde_path_to_error::deserialize(&mut document).map_err(|e| SceneError::Parse {
+                path: e.path().to_string(),
+                source: e.into_inner(),
+            })?;
+        document.end().map_err(|source| SceneError::Parse {
+            path: ".".into(),
+            source,
+        })?;
         scene.validate()?;
         Ok(scene)
     }

@@ -17,6 +17,13 @@
 //! `overlap_divergence`, `drop_divergence`: the first three with the divergence-free solve
 //! (`divergence_tolerance`).
 //!
+//! **Rigid-body grid** (`rigid_dims` × box, sphere × φ of `rigid_porosities` × ρ_s of `rigid_densities` × dry,
+//! saturated × alone, several; implicit, Δt = `reference_dt`, the scene's default time stepping; μ_por
+//! `rigid_drag`; `rigid_time` seconds): rigid porous bodies of size `rigid_size` (box edge, sphere diameter)
+//! dropped from two spacings above water `2.5 a` deep in an open tank `5 a` long (`2 a` wide in 3D). `several`
+//! puts a floater (ρ_s 300 kg/m³) beside the body, touching it, and a sinker (ρ_s 2000 kg/m³) resting on both, so
+//! that bodies meet: the sinker pushes down on the floater, and bodies come to rest against each other.
+//!
 //! **Verdict of a run.** Unstable if the solver stopped it (NaN, runaway speed: `SimError`), if a fluid particle
 //! escaped (more than 2r outside the tank; above an open top by more than the tank's height), or if the kinetic
 //! energy grew beyond what the scene can supply: `E_kin > 1.05 · (E_kin(0) + g L Σ m + e_cap M_f)`, with `L` the
@@ -25,7 +32,8 @@
 //! pressure only take energy out (the bound is MODEL.md's energy balance, with gravity's and adhesion's work at most
 //! their full potential). Such a run is stopped at once and marked unstable in `runs.csv`.
 //!
-//! **Checks.** Every implicit grid cell at Δt = `reference_dt` (1 ms, the paper's step) is stable, per scene (the
+//! **Checks.** Every rigid-body cell is stable, per dimension; every implicit grid cell at Δt = `reference_dt`
+//! (1 ms, the paper's step) is stable, per scene (the
 //! grid spans the paper's parameter ranges: μ_por up to 100 Pa·s in Fig. 5, α₀ up to 2500 N/m in Fig. 11); every
 //! stress case is stable; at Δt = `reference_dt`, no cell is stable with explicit coupling but not with implicit,
 //! and at least one is stable with implicit coupling only (the paper's Fig. 5: the explicit coupling "blows up at
@@ -33,9 +41,10 @@
 //! with exit code 3, a message naming the step, and its outputs flushed: `steps.csv` holds every step before the
 //! failing one, and the recording exists.
 //!
-//! Writes `stability.csv` (`case,scene,stress,coupling,dt,drag_viscosity,porosity,adhesion,stable,reason,
+//! Writes `stability.csv` (`case,scene,dim,stress,coupling,dt,drag_viscosity,porosity,adhesion,solid_density,stable,reason,
 //! max_density_error,final_kinetic_energy,max_kinetic_energy,energy_bound,steps,fluid_particles,solid_particles`;
-//! `max_density_error` is the largest predicted compression after the pressure solve over the run) and prints the
+//! `solid_density` is that of the scene's first porous body; `max_density_error` is the largest predicted compression
+//! after the pressure solve over the run) and prints the
 //! stability map (per scene and coupling, the stable cells of Δt × μ_por over φ × α₀). A sweep: `--list-cases`,
 //! `--case K`, `--merge DIR...`.
 
@@ -108,6 +117,15 @@ struct Config {
     drop_density: Real,
     drop_height: Real,
     drop_time: Real,
+    /// Rigid-body grid: dimensions, particle radius per dimension (2D, 3D), the bodies' size (box edge, sphere
+    /// diameter), porosities, solid densities, μ_por, and the simulated seconds of a run.
+    rigid_dims: Vec<usize>,
+    rigid_radius: [Real; 2],
+    rigid_size: Real,
+    rigid_porosities: Vec<Real>,
+    rigid_densities: Vec<Real>,
+    rigid_drag: Real,
+    rigid_time: Real,
     /// Pressure solver tolerance (average relative density error).
     pressure_tolerance: Real,
     /// `*_divergence` stress cases: the divergence-free solve's tolerance (`pressure_solver.divergence_tolerance`).
@@ -144,6 +162,13 @@ impl Default for Config {
             drop_density: 1500.0,
             drop_height: 0.3,
             drop_time: 1.0,
+            rigid_dims: vec![2, 3],
+            rigid_radius: [0.004, 0.01],
+            rigid_size: 0.08,
+            rigid_porosities: vec![0.1, 0.4, 0.9],
+            rigid_densities: vec![300.0, 900.0, 1200.0, 2000.0],
+            rigid_drag: 0.5,
+            rigid_time: 1.5,
             pressure_tolerance: 1e-4,
             divergence_tolerance: 1e-5,
             cg_tolerance: 1e-4,
@@ -160,6 +185,9 @@ impl StudyConfig for Config {
             drag_viscosities: vec![10.0, 100.0],
             porosities: vec![0.3, 0.8],
             adhesions: vec![0.0, 1000.0],
+            rigid_porosities: vec![0.1, 0.9],
+            rigid_densities: vec![300.0, 2000.0],
+            rigid_time: 1.0,
             ..Self::default()
         }
     }
@@ -184,6 +212,11 @@ impl StudyConfig for Config {
             ("drop_density", self.drop_density),
             ("drop_height", self.drop_height),
             ("drop_time", self.drop_time),
+            ("rigid_radius[0]", self.rigid_radius[0]),
+            ("rigid_radius[1]", self.rigid_radius[1]),
+            ("rigid_size", self.rigid_size),
+            ("rigid_drag", self.rigid_drag),
+            ("rigid_time", self.rigid_time),
             ("pressure_tolerance", self.pressure_tolerance),
             ("cg_tolerance", self.cg_tolerance),
         ])?;
@@ -197,6 +230,8 @@ impl StudyConfig for Config {
             ("time_steps", &self.time_steps, 0.0, 1.0),
             ("drag_viscosities", &self.drag_viscosities, 0.0, 1e6),
             ("porosities", &self.porosities, 0.0, 1.0),
+            ("rigid_porosities", &self.rigid_porosities, 0.0, 1.0),
+            ("rigid_densities", &self.rigid_densities, 0.0, 1e5),
         ] {
             if list.is_empty() || list.iter().any(|v| !(v.is_finite() && *v > lo && *v < hi)) {
                 return Err(format!(
@@ -207,6 +242,21 @@ impl StudyConfig for Config {
         if self.adhesions.is_empty() || self.adhesions.iter().any(|a| !(a.is_finite() && *a >= 0.0))
         {
             return Err("config field `adhesions` needs at least one value >= 0".into());
+        }
+        if self.rigid_dims.iter().any(|d| !(2..=3).contains(d)) {
+            return Err(format!(
+                "config field `rigid_dims` must hold 2 or 3 (got {:?})",
+                self.rigid_dims
+            ));
+        }
+        for (d, r) in [2, 3].into_iter().zip(self.rigid_radius) {
+            if self.rigid_size < 4.0 * r {
+                return Err(format!(
+                    "config field `rigid_size` must be at least 2 spacings (4 rigid_radius = {} m in {d}D; got {})",
+                    4.0 * r,
+                    self.rigid_size
+                ));
+            }
         }
         if self.water_level >= self.block_height {
             return Err("config field `water_level` must be below `block_height`".into());
@@ -223,6 +273,7 @@ enum Kind {
     Jet,
     Block,
     Drop,
+    Rigid,
 }
 
 impl Kind {
@@ -231,6 +282,7 @@ impl Kind {
             Kind::Jet => "jet",
             Kind::Block => "block",
             Kind::Drop => "drop",
+            Kind::Rigid => "rigid",
         }
     }
 }
@@ -250,6 +302,20 @@ struct Cell {
     overlap: bool,
     /// With the divergence-free solve.
     divergence: bool,
+    /// The rigid-body grid's cell (`Kind::Rigid` only).
+    rigid: Option<RigidCell>,
+}
+
+/// A cell of the rigid-body grid: rigid porous bodies of one shape, porosity (`Cell::porosity`) and solid density
+/// dropped onto water, dry or saturated, alone or with two more bodies they touch.
+#[derive(Clone, Copy, Debug)]
+struct RigidCell {
+    dim: usize,
+    sphere: bool,
+    density: Real,
+    saturated: bool,
+    /// With a floater (ρ_s 300) beside the body and a sinker (ρ_s 2000) resting on both, all touching.
+    several: bool,
 }
 
 impl Cell {
@@ -260,8 +326,22 @@ impl Cell {
         }
     }
 
+    fn dim(&self) -> usize {
+        self.rigid.map_or(2, |r| r.dim)
+    }
+
     fn name(&self) -> String {
-        if self.stress.is_empty() {
+        if let Some(b) = &self.rigid {
+            format!(
+                "rigid{}d_{}_phi{}_rho{}_{}_{}",
+                b.dim,
+                if b.sphere { "sphere" } else { "box" },
+                self.porosity,
+                b.density,
+                if b.saturated { "wet" } else { "dry" },
+                if b.several { "several" } else { "alone" }
+            )
+        } else if self.stress.is_empty() {
             format!(
                 "{}_dt{}ms_mu{}_phi{}_a{}_{}",
                 self.kind.name(),
@@ -296,6 +376,7 @@ fn cells(c: &Config) -> Vec<Cell> {
                                 noise: 0.0,
                                 overlap: false,
                                 divergence: false,
+                                rigid: None,
                             });
                         }
                     }
@@ -314,6 +395,7 @@ fn cells(c: &Config) -> Vec<Cell> {
         noise: 0.0,
         overlap: false,
         divergence: false,
+        rigid: None,
     };
     for divergence in [false, true] {
         let name = |plain, with| if divergence { with } else { plain };
@@ -344,6 +426,34 @@ fn cells(c: &Config) -> Vec<Cell> {
             });
         }
     }
+    for &dim in &c.rigid_dims {
+        for sphere in [false, true] {
+            for &porosity in &c.rigid_porosities {
+                for &density in &c.rigid_densities {
+                    for saturated in [false, true] {
+                        for several in [false, true] {
+                            out.push(Cell {
+                                kind: Kind::Rigid,
+                                stress: "",
+                                dt: c.reference_dt,
+                                drag: c.rigid_drag,
+                                porosity,
+                                adhesion: 0.0,
+                                rigid: Some(RigidCell {
+                                    dim,
+                                    sphere,
+                                    density,
+                                    saturated,
+                                    several,
+                                }),
+                                ..stress(Kind::Rigid, "")
+                            });
+                        }
+                    }
+                }
+            }
+        }
+    }
     out
 }
 
@@ -369,7 +479,7 @@ fn base_scene(c: &Config, cell: &Cell, radius: Real, end_time: Real) -> Scene {
             ..Default::default()
         },
         coupling: cell.coupling,
-        ..Scene::new(2, radius, end_time)
+        ..Scene::new(cell.dim(), radius, end_time)
     }
 }
 
@@ -470,15 +580,88 @@ fn scene(c: &Config, cell: &Cell) -> (Scene, TankShape) {
             s.boundaries = vec![Boundary::Tank(tank.clone())];
             (s, tank)
         }
+        Kind::Rigid => rigid_scene(c, cell),
     }
 }
 
+/// The rigid-body grid's scene: an open tank `5 a` long (and `2 a` wide in 3D) with water `2.5 a` deep, `a` the
+/// bodies' size; the body's bottom `2` spacings above the water, in the middle. With `several`, the body sits
+/// beside a floater of the same size and porosity (ρ_s 300 kg/m³), both touching, and a sinker (ρ_s 2000 kg/m³)
+/// rests on the two.
+fn rigid_scene(c: &Config, cell: &Cell) -> (Scene, TankShape) {
+    let b = cell.rigid.expect("a rigid cell");
+    let (dim, r, a) = (b.dim, c.rigid_radius[b.dim - 2], c.rigid_size);
+    let (length, width, depth) = (5.0 * a, 2.0 * a, 2.5 * a);
+    let bottom = depth + 4.0 * r;
+    // A point at x along the tank, height z, in the middle of the width.
+    let at = |x: Real, z: Real| {
+        if dim == 2 {
+            vec![x, z]
+        } else {
+            vec![x, 0.5 * width, z]
+        }
+    };
+    let body = |x: Real, z: Real, density: Real| {
+        let shape = if b.sphere {
+            Shape::Sphere {
+                center: at(x, z + 0.5 * a),
+                radius: 0.5 * a,
+            }
+        } else {
+            let centre = at(x, z + 0.5 * a);
+            Shape::Box(BoxShape {
+                min: centre.iter().map(|c| c - 0.5 * a).collect(),
+                max: centre.iter().map(|c| c + 0.5 * a).collect(),
+            })
+        };
+        PorousBody {
+            drag: cell.drag,
+            kind: BodyKind::Rigid,
+            saturated: b.saturated,
+            ..PorousBody::new(shape, cell.porosity, density)
+        }
+    };
+    let mid = 0.5 * length;
+    let (bodies, top) = if b.several {
+        (
+            vec![
+                body(mid - 0.5 * a, bottom, b.density),
+                body(mid + 0.5 * a, bottom, 300.0),
+                body(mid, bottom + a, 2000.0),
+            ],
+            bottom + 2.0 * a,
+        )
+    } else {
+        (vec![body(mid, bottom, b.density)], bottom + a)
+    };
+    let mut s = base_scene(c, cell, r, c.rigid_time);
+    let tank = TankShape {
+        min: at(0.0, 0.0).iter().map(|_| 0.0).collect(),
+        max: if dim == 2 {
+            vec![length, top + a]
+        } else {
+            vec![length, width, top + a]
+        },
+        open_top: true,
+    };
+    let mut water = tank.max.clone();
+    water[dim - 1] = depth;
+    s.fluid_blocks = vec![FluidBlock {
+        min: tank.min.clone(),
+        max: water,
+        ..Default::default()
+    }];
+    s.porous_bodies = bodies;
+    s.boundaries = vec![Boundary::Tank(tank.clone())];
+    (s, tank)
+}
+
 /// `E_kin(0) + g L Σ m + e_cap M_f` of the module docs: the most kinetic energy the scene can supply.
-fn energy_bound(scene: &Scene, tank: &TankShape) -> Real {
+fn energy_bound<const D: usize>(scene: &Scene, tank: &TankShape) -> Real {
     let r = scene.particle_radius;
-    let kernel = CubicSpline::<2>::for_particle_radius(r);
+    let kernel = CubicSpline::<D>::for_particle_radius(r);
     let v_f = lattice_volume(&kernel, r);
-    let fluid = sample_fluid::<2>(scene);
+    let fluid = sample_fluid::<D>(scene);
     let m_f = RHO_F * v_f;
     let kinetic: Real = fluid
         .velocity
@@ -486,7 +669,7 @@ fn energy_bound(scene: &Scene, tank: &TankShape) -> Real {
         .map(|v| 0.5 * m_f * v.norm_squared())
         .sum();
     let fluid_mass = m_f * fluid.position.len() as Real;
-    let solids = sample_solids::<2>(scene);
+    let solids = sample_solids::<D>(scene);
     let solid_mass: Real = solids
         .body
         .iter()
@@ -499,13 +682,13 @@ fn energy_bound(scene: &Scene, tank: &TankShape) -> Real {
         .gravity
         .as_ref()
         .map_or(G, |g| g.iter().map(|x| x * x).sum::<Real>().sqrt());
-    let height = tank.max[1] - tank.min[1];
+    let height = tank.max[D - 1] - tank.min[D - 1];
     let alpha = scene
         .porous_bodies
         .iter()
         .map(|b| b.adhesion)
         .fold(0.0, Real::max);
-    let e_cap = alpha * kernel_second_moment(2, kernel.support()) / (RHO_F * v_f);
+    let e_cap = alpha * kernel_second_moment(D, kernel.support()) / (RHO_F * v_f);
     kinetic + g * height * (fluid_mass + solid_mass) + e_cap * fluid_mass
 }
 
@@ -521,8 +704,8 @@ struct Probe<'a> {
     stop: &'a AtomicBool,
 }
 
-impl Observer<2> for Probe<'_> {
-    fn observe(&mut self, sim: &Simulation<2>, s: &StepStats) -> anyhow::Result<()> {
+impl<const D: usize> Observer<D> for Probe<'_> {
+    fn observe(&mut self, sim: &Simulation<D>, s: &StepStats) -> anyhow::Result<()> {
         self.max_kinetic = self.max_kinetic.max(s.kinetic_energy);
         self.final_kinetic = s.kinetic_energy;
         self.max_density_error = self.max_density_error.max(s.pressure.density_error_max);
@@ -531,19 +714,23 @@ impl Observer<2> for Probe<'_> {
         }
         let (lo, hi) = (&self.tank.min, &self.tank.max);
         let margin = 2.0 * self.radius;
+        let up = D - 1;
         let top = if self.tank.open_top {
-            hi[1] + (hi[1] - lo[1])
+            hi[up] + (hi[up] - lo[up])
         } else {
-            hi[1] + margin
+            hi[up] + margin
         };
         let escaped = sim.fluid().position.iter().position(|x| {
-            x[0] < lo[0] - margin || x[0] > hi[0] + margin || x[1] < lo[1] - margin || x[1] > top
+            (0..D)
+                .any(|d| x[d] < lo[d] - margin || x[d] > if d == up { top } else { hi[d] + margin })
         });
         if let Some(k) = escaped {
             let x = sim.fluid().position[k];
             self.reason = Some(format!(
-                "fluid particle escaped the tank at step {}, t = {:.4} s, at ({:.3}, {:.3})",
-                s.step, s.time, x[0], x[1]
+                "fluid particle escaped the tank at step {}, t = {:.4} s, at {:.3?}",
+                s.step,
+                s.time,
+                x.as_slice()
             ));
         } else if s.kinetic_energy > ENERGY_MARGIN * self.bound {
             self.reason = Some(format!(
@@ -560,9 +747,17 @@ impl Observer<2> for Probe<'_> {
 }
 
 fn run_cell(study: &mut Study, c: &Config, cell: &Cell) -> DataFrame {
+    if cell.dim() == 3 {
+        run_cell_in::<3>(study, c, cell)
+    } else {
+        run_cell_in::<2>(study, c, cell)
+    }
+}
+
+fn run_cell_in<const D: usize>(study: &mut Study, c: &Config, cell: &Cell) -> DataFrame {
     let name = cell.name();
     let (scene, tank) = scene(c, cell);
-    let bound = energy_bound(&scene, &tank);
+    let bound = energy_bound::<D>(&scene, &tank);
     let stop = AtomicBool::new(false);
     let mut probe = Probe {
         tank,
@@ -574,7 +769,7 @@ fn run_cell(study: &mut Study, c: &Config, cell: &Cell) -> DataFrame {
         reason: None,
         stop: &stop,
     };
-    let result = study.try_simulate_until::<2>(&name, &scene, &mut [&mut probe], Some(&stop));
+    let result = study.try_simulate_until::<D>(&name, &scene, &mut [&mut probe], Some(&stop));
     let (stable, reason, steps, fluid, solid) = match result {
         Ok(sim) => {
             let n = (sim.step_count(), sim.fluid().len(), sim.solid().len());
@@ -603,12 +798,20 @@ fn run_cell(study: &mut Study, c: &Config, cell: &Cell) -> DataFrame {
     DataFrame::new_infer_height(vec![
         Column::new("case".into(), [name.as_str()]),
         Column::new("scene".into(), [cell.kind.name()]),
+        Column::new("dim".into(), v(D as Real)),
         Column::new("stress".into(), [cell.stress]),
         Column::new("coupling".into(), [cell.coupling_name()]),
         Column::new("dt".into(), v(cell.dt)),
         Column::new("drag_viscosity".into(), v(cell.drag)),
         Column::new("porosity".into(), v(cell.porosity)),
         Column::new("adhesion".into(), v(cell.adhesion)),
+        Column::new(
+            "solid_density".into(),
+            v(scene
+                .porous_bodies
+                .first()
+                .map_or(Real::NAN, |b| b.solid_density)),
+        ),
         Column::new("stable".into(), v(stable as u8 as Real)),
         Column::new("reason".into(), [reason.as_str()]),
         Column::new("max_density_error".into(), v(probe.max_density_error)),
@@ -626,6 +829,7 @@ fn run_cell(study: &mut Study, c: &Config, cell: &Cell) -> DataFrame {
 struct Row {
     case: String,
     scene: String,
+    dim: usize,
     stress: String,
     coupling: String,
     dt: Real,
@@ -647,13 +851,22 @@ fn rows(df: &DataFrame) -> anyhow::Result<Vec<Row>> {
     let [case, scene, stress, coupling, reason] =
         ["case", "scene", "stress", "coupling", "reason"].map(|n| text_column(df, n));
     let (case, scene, stress, coupling, reason) = (case?, scene?, stress?, coupling?, reason?);
-    let [dt, drag, porosity, adhesion, stable] =
-        ["dt", "drag_viscosity", "porosity", "adhesion", "stable"].map(|n| f64_column(df, n));
-    let (dt, drag, porosity, adhesion, stable) = (dt?, drag?, porosity?, adhesion?, stable?);
+    let [dt, drag, porosity, adhesion, stable, dim] = [
+        "dt",
+        "drag_viscosity",
+        "porosity",
+        "adhesion",
+        "stable",
+        "dim",
+    ]
+    .map(|n| f64_column(df, n));
+    let (dt, drag, porosity, adhesion, stable, dim) =
+        (dt?, drag?, porosity?, adhesion?, stable?, dim?);
     Ok((0..df.height())
         .map(|k| Row {
             case: case[k].clone(),
             scene: scene[k].clone(),
+            dim: dim[k] as usize,
             stress: stress[k].clone(),
             coupling: coupling[k].clone(),
             dt: dt[k],
@@ -779,6 +992,41 @@ fn analyse(study: &mut Study, c: &Config, df: &DataFrame) -> anyhow::Result<()> 
             0.0,
             "cells",
             only_implicit >= 1,
+        );
+    }
+    // The rigid-body grid: every cell stable at the default time stepping, per dimension.
+    let mut dims: Vec<usize> = rows
+        .iter()
+        .filter(|r| r.scene == "rigid")
+        .map(|r| r.dim)
+        .collect();
+    dims.sort_unstable();
+    dims.dedup();
+    for dim in dims {
+        let cells: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.scene == "rigid" && r.dim == dim)
+            .collect();
+        let stable = cells.iter().filter(|r| r.stable).count();
+        println!(
+            "{STUDY}: rigid-body grid, {dim}D: {stable} of {} cells stable (shapes x porosity x solid density x \
+             dry/saturated x alone/several)",
+            cells.len()
+        );
+        for r in cells.iter().filter(|r| !r.stable) {
+            println!("{STUDY}: rigid cell {} unstable: {}", r.case, r.reason);
+        }
+        study.check(
+            &format!("rigid{dim}d"),
+            &format!(
+                "rigid-body cells stable at dt = {} ms (share)",
+                c.reference_dt * 1e3
+            ),
+            stable as Real / cells.len() as Real,
+            1.0,
+            0.0,
+            "1",
+            stable == cells.len(),
         );
     }
     for r in rows.iter().filter(|r| !r.stress.is_empty()) {

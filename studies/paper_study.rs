@@ -15,11 +15,13 @@
 //!   pore_fill_below`. Archimedes with the measured pore water accounted for: body and pore water float with
 //!   `V_sub/V = (m_s + ρ_f V_pore water)/(ρ_f V)`, checked over the last `float_window` seconds.
 //! - **Climb**: an elastic porous block (φ 0.6, α₀ 500, β_cap 0.5, μ_por 1) standing between two pools. `climb.csv`:
-//!   `time,wet_front,pool_level,saturated_front,block_top` (wet front: highest solid particle with S > 0.1;
-//!   saturated front: with S > 0.9; pool level: median top of the fluid columns over the pools, 2H from the block
-//!   and the walls). Checks: both fronts have levelled (an exponential approach fitted to each front's rise over
-//!   the last half of the run leaves at most 2r to come, `fit::Approach`), and their mean rises over the last
-//!   `climb_window` seconds match the capillary model's equilibrium, saturation falling linearly from 1 at `(1 − β) Z*` to 0 at
+//!   `time,wet_front,pool_level,saturated_front,block_top,pore_water_top` (wet front: highest solid particle with
+//!   S > 0.1; saturated front: with S > 0.9; pool level: median top of the fluid columns over the pools, 2H from the
+//!   block and the walls; pore water top: highest fluid particle inside the block, a spacing in from its faces).
+//!   Checks: both fronts have levelled (an exponential approach fitted to each front's rise over the last half of
+//!   the run leaves at most 2r to come, `fit::Approach`), and their mean rises over the last `climb_window`
+//!   seconds, and that of the pore water's top, match the capillary model's equilibrium, saturation falling
+//!   linearly from 1 at `(1 − β) Z*` to 0 at
 //!   `Z* = α₀ M₂/(d ρ g V_f)` (capped by the block's top).
 //!
 //! Every case writes its scene as `<case>.scene.json` (run it with `porous run`) and also checks that no fluid
@@ -525,14 +527,36 @@ fn climb(study: &mut Study, c: &Config) {
                 .map(|k| s.position[k][2])
                 .fold(Real::NAN, Real::max)
         };
-        let [x0, x1, _, _] = solid_footprint(sim);
+        let [x0, x1, y0, y1] = solid_footprint(sim);
+        // The pore water's top: the highest fluid particle inside the block, a spacing in from its faces (outside
+        // them the pools' water wets the faces).
+        let spacing = 2.0 * sim.settings().particle_radius;
+        let pore_water_top = sim
+            .fluid()
+            .position
+            .iter()
+            .filter(|p| {
+                p[0] > x0 + spacing
+                    && p[0] < x1 - spacing
+                    && p[1] > y0 + spacing
+                    && p[1] < y1 - spacing
+            })
+            .map(|p| p[2])
+            .fold(Real::NAN, Real::max);
         let level = median(column_tops(sim, |x, y| {
             (x < x0 - 2.0 * h || x > x1 + 2.0 * h)
                 && x.abs() < half_width[0] - 2.0 * h
                 && y.abs() < half_width[1] - 2.0 * h
         }));
         let top = s.position.iter().map(|x| x[2]).fold(Real::NAN, Real::max);
-        vec![st.time, highest(0.1), level, highest(0.9), top]
+        vec![
+            st.time,
+            highest(0.1),
+            level,
+            highest(0.9),
+            top,
+            pore_water_top,
+        ]
     });
     let Some(sim) = study.simulate::<D>(&case, &scene, &mut [&mut probe]) else {
         return;
@@ -546,6 +570,7 @@ fn climb(study: &mut Study, c: &Config) {
             "pool_level",
             "saturated_front",
             "block_top",
+            "pore_water_top",
         ],
         &probe,
     );
@@ -571,6 +596,7 @@ fn climb(study: &mut Study, c: &Config) {
     let room = |row: &[Real]| row[4] - row[2];
     let wet_rise = mean(end - w, end, &wet);
     let saturated_rise = mean(end - w, end, &saturated);
+    let pore_water_rise = mean(end - w, end, &|row: &[Real]| row[5] - row[2]);
     let room = mean(end - w, end, &room);
     // The model's equilibrium (MODEL.md, capillary rise): saturation 1 up to (1 − β) Z* above the pools, falling
     // linearly to 0 at Z*, so saturation s is reached at (1 − s β) Z*; no particle sits above the block's top.
@@ -633,6 +659,16 @@ fn climb(study: &mut Study, c: &Config) {
         &format!("mean rise of the saturated front (S > 0.9), last {w} s: (1 - 0.9 beta) Z* or the block top"),
         saturated_rise,
         expect(0.9),
+        2.0 * r,
+        "m",
+    );
+    // Where the pore water ends: the model's saturation reaches 0 at Z*. This measures the fluid itself, not the
+    // solid's kernel-smoothed saturation (Eq. 12), which reaches above the last wet pore.
+    study.check_close(
+        &case,
+        &format!("mean rise of the pore water's top (highest fluid particle inside the block), last {w} s: Z* or the block top"),
+        pore_water_rise,
+        expect(0.0),
         2.0 * r,
         "m",
     );

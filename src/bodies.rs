@@ -169,11 +169,10 @@ impl<const D: usize> RigidBody<D> {
     }
 
     /// The particles' current positions.
-    fn positions(&self) -> Vec<Vector<D>> {
+    fn positions(&self) -> impl Iterator<Item = Vector<D>> + '_ {
         self.offsets
             .iter()
             .map(|r0| self.center + self.rotation * r0)
-            .collect()
     }
 
     /// The largest distance of a particle from the centre of mass.
@@ -184,13 +183,8 @@ impl<const D: usize> RigidBody<D> {
     /// Moves the body out of the walls and removes its velocity into them (see the module docs).
     fn resolve_contact(&mut self, walls: &[ContactWall<D>], radius: Real) {
         let mut push = Push::default();
-        for r0 in &self.offsets {
-            wall_push(
-                &(self.center + self.rotation * r0),
-                walls,
-                radius,
-                &mut push,
-            );
+        for x in self.positions() {
+            wall_push(&x, walls, radius, &mut push);
         }
         apply_push(&push, &mut self.center, &mut self.velocity);
     }
@@ -251,12 +245,11 @@ fn overlap<const D: usize>(
     if (a.center - b.center).norm() >= a.extent() + b.extent() + spacing {
         return None;
     }
-    let (xa, xb) = (a.positions(), b.positions());
-    let grid = Grid::build(&xb, spacing);
+    let grid = Grid::build(&b.positions().collect::<Vec<_>>(), spacing);
     let mut sum = Vector::<D>::zeros();
     let mut deepest: Real = 0.0;
-    for x in &xa {
-        grid.for_each_candidate(x, |_, y| {
+    for x in a.positions() {
+        grid.for_each_candidate(&x, |_, y| {
             let d = x - y;
             let dist = d.norm();
             if dist < spacing && dist > 0.0 {
@@ -881,7 +874,7 @@ mod tests {
         let mut contacts = 0;
         for _ in 0..200 {
             for body in [&mut a, &mut b] {
-                let pos = body.positions();
+                let pos: Vec<Vector<2>> = body.positions().collect();
                 let zero = vec![Vector::<2>::zeros(); pos.len()];
                 body.step(
                     Vector::<2>::zeros(),
@@ -897,8 +890,7 @@ mod tests {
             // Never closer than a spacing (to rounding), whatever the approach speed.
             let closest = a
                 .positions()
-                .iter()
-                .flat_map(|x| b.positions().into_iter().map(move |y| (x - y).norm()))
+                .flat_map(|x| b.positions().map(move |y| (x - y).norm()))
                 .fold(Real::INFINITY, Real::min);
             assert!(closest >= 2.0 * r - 1e-12, "particles {closest} apart");
         }

@@ -636,7 +636,7 @@ fn rigid_scene(c: &Config, cell: &Cell) -> (Scene, TankShape) {
     };
     let mut s = base_scene(c, cell, r, c.rigid_time);
     let tank = TankShape {
-        min: at(0.0, 0.0).iter().map(|_| 0.0).collect(),
+        min: vec![0.0; dim],
         max: if dim == 2 {
             vec![length, top + a]
         } else {

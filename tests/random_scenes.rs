@@ -116,9 +116,10 @@ fn corruption() -> impl Strategy<Value = (Vec<&'static str>, Value, &'static str
     ]
 }
 
-/// Sets the field at `path` (object keys, or array indices as numbers) to `value`.
-fn set(scene: &mut Value, path: &[&str], value: Value) {
-    let mut at = scene;
+/// `scene` with the field at `path` (object keys, or array indices as numbers) set to `value`.
+fn corrupted(scene: &Value, path: &[&str], value: Value) -> Value {
+    let mut scene = scene.clone();
+    let mut at = &mut scene;
     for key in &path[..path.len() - 1] {
         at = match key.parse::<usize>() {
             Ok(k) => &mut at[k],
@@ -126,6 +127,15 @@ fn set(scene: &mut Value, path: &[&str], value: Value) {
         };
     }
     at[path[path.len() - 1]] = value;
+    scene
+}
+
+/// The simulation of a generated valid scene (a failure to parse or build it fails the case).
+fn build(case: &Valid) -> Result<Simulation<2>, TestCaseError> {
+    let scene = Scene::from_json(&case.scene.to_string())
+        .map_err(|e| TestCaseError::fail(format!("valid scene rejected: {e}\n{}", case.scene)))?;
+    Simulation::<2>::from_scene(&scene)
+        .map_err(|e| TestCaseError::fail(format!("valid scene not built: {e}\n{}", case.scene)))
 }
 
 /// A fixed seed, so that every run (and CI) tests the same scenes; `PROPTEST_RNG_SEED` explores others.
@@ -155,10 +165,7 @@ proptest! {
     fn valid_scenes_run_without_error_or_non_finite_values(case in valid(0.008..0.02)) {
         let body = &case.scene["porous_bodies"][0];
         prop_assume!(body["saturated"] == json!(false) || body["porosity"].as_f64().unwrap() >= 0.45);
-        let scene = Scene::from_json(&case.scene.to_string())
-            .map_err(|e| TestCaseError::fail(format!("valid scene rejected: {e}\n{}", case.scene)))?;
-        let mut sim = Simulation::<2>::from_scene(&scene)
-            .map_err(|e| TestCaseError::fail(format!("valid scene not built: {e}\n{}", case.scene)))?;
+        let mut sim = build(&case)?;
         for _ in 0..case.steps {
             let stats = sim.step().map_err(|e| TestCaseError::fail(format!("{e}\n{}", case.scene)))?;
             prop_assert!(stats.kinetic_energy.is_finite() && stats.max_speed.is_finite(), "{stats:?}");
@@ -172,10 +179,7 @@ proptest! {
     /// completed.
     #[test]
     fn any_valid_scene_never_panics_or_reports_non_finite_values(case in valid(0.008..0.04)) {
-        let scene = Scene::from_json(&case.scene.to_string())
-            .map_err(|e| TestCaseError::fail(format!("valid scene rejected: {e}\n{}", case.scene)))?;
-        let mut sim = Simulation::<2>::from_scene(&scene)
-            .map_err(|e| TestCaseError::fail(format!("valid scene not built: {e}\n{}", case.scene)))?;
+        let mut sim = build(&case)?;
         for _ in 0..case.steps {
             match sim.step() {
                 Ok(stats) => prop_assert!(stats.kinetic_energy.is_finite() && stats.max_speed.is_finite(), "{stats:?}"),
@@ -189,8 +193,7 @@ proptest! {
 
     #[test]
     fn corrupted_scenes_are_rejected_naming_the_field(case in valid(0.008..0.04), (path, value, field) in corruption()) {
-        let mut scene = case.scene.clone();
-        set(&mut scene, &path, value);
+        let scene = corrupted(&case.scene, &path, value);
         let text = scene.to_string();
         let result = std::panic::catch_unwind(|| {
             Scene::from_json(&text).map(|s| Simulation::<2>::from_scene(&s).map(|_| ()))
@@ -210,8 +213,7 @@ proptest! {
 
     #[test]
     fn porous_check_exits_2_on_corrupted_scenes(case in valid(0.008..0.04), (path, value, field) in corruption()) {
-        let mut scene = case.scene.clone();
-        set(&mut scene, &path, value);
+        let scene = corrupted(&case.scene, &path, value);
         let dir = std::env::temp_dir().join(format!("porous_sph_random_scenes_{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("scene.json");
